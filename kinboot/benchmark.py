@@ -32,9 +32,11 @@ min, max and every sample under ``details``). Sections:
 * ``posture``: :func:`kinboot.bench_posture.bench_posture` on ``data/session_15min.csv`` (fresh
   subprocess: fit + reprojection time of PCA/LLE/Isomap for d = 1..8, peak RSS), repeated.
 * ``recorder``: the recorder on the virtual AX-12 bus (``python -m kinboot.virtualbus`` in its own
-  process, :class:`kinboot.real.DynamixelRobot` here) at 20 Hz for 60 s: samples, skipped ticks,
-  achieved rate, period error median and p99 (spread: p99 over consecutive 10 s windows); then the
-  same loop on the bare clock without a bus (``clock_only``), the machine's own timing floor.
+  process, :class:`kinboot.real.DynamixelRobot` here) at 20 Hz for 60 s: samples (every tick is
+  sampled, so 1200), achieved rate, period error median and p99 (spread: p99 over consecutive 10 s
+  windows), late ticks and the lag behind the grid ``k / 20 Hz`` (median, p99, max); then the same
+  loop on the bare clock without a bus (``clock_only``), the machine's own timing floor.
+  ``python -m kinboot.benchmark --out r.json --sections recorder`` runs this section alone.
 
 Machine information (CPU, cores, Python, pybullet, date) and the load average sampled during every
 section are part of the report, as are the issue's targets with pass / miss flags.
@@ -650,7 +652,7 @@ def bench_recorder(s: BenchSettings) -> dict[str, Any]:
         robot = DynamixelRobot(model, device, timeout=s.recorder_bus_timeout_s)
         try:
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # overrun warnings are counted in the result
+                warnings.simplefilter("ignore")  # late ticks are counted in the result
                 res = Recorder(robot, rate_hz=rate, torque_off=False).run(s.recorder_s)
         except RecordingError as e:  # e.g. the emulator starved of CPU: keep the samples before it
             if e.result is None or e.result.n_samples < 3:
@@ -665,6 +667,7 @@ def bench_recorder(s: BenchSettings) -> dict[str, Any]:
         w = times[(times >= a) & (times < a + s.recorder_window_s + 1e-9)]
         if w.size > 2:
             per_window.append(period_stats(w, rate)[2])
+    lag_ms = (times - np.arange(times.size) / rate) * 1e3  # behind the grid k / rate (tick 0 = first sample)
     control = None
     if s.recorder_control_s > 0:
         with warnings.catch_warnings():
@@ -679,7 +682,10 @@ def bench_recorder(s: BenchSettings) -> dict[str, Any]:
         "period_error_median_ms": res.period_error_median_ms,
         "period_error_p99_ms": res.period_error_p99_ms,
         "period_error_max_ms": res.period_error_max_ms,
-        "overruns": res.overruns,
+        "late_ticks": res.late_ticks,
+        "max_lag_ms": res.max_lag_ms,
+        "lag_median_ms": float(np.median(lag_ms)),
+        "lag_p99_ms": float(np.percentile(lag_ms, 99)),
         "p99_ms_per_window": summarize(per_window),
         "window_s": s.recorder_window_s,
         "bus": "python -m kinboot.virtualbus (own process), DynamixelRobot on its pty",
@@ -691,7 +697,8 @@ def bench_recorder(s: BenchSettings) -> dict[str, Any]:
             "duration_s": s.recorder_control_s, "samples": control.n_samples,
             "period_error_median_ms": control.period_error_median_ms,
             "period_error_p99_ms": control.period_error_p99_ms,
-            "period_error_max_ms": control.period_error_max_ms, "overruns": control.overruns},
+            "period_error_max_ms": control.period_error_max_ms, "late_ticks": control.late_ticks,
+            "max_lag_ms": control.max_lag_ms},
     }
 
 
@@ -818,6 +825,8 @@ def run_benchmark(settings: BenchSettings = FULL, sections: Sequence[str] = SECT
             report["recorder_samples"] = r["samples"]
             report["recorder_expected_samples"] = r["expected_samples"]
             report["recorder_achieved_hz"] = r["achieved_rate_hz"]
+            report["recorder_late_ticks"] = r["late_ticks"]
+            report["recorder_max_lag_ms"] = r["max_lag_ms"]
     report["errors"] = errors
     report["targets"] = _targets(report)
     report["load"] = {"overall": mon.overall(), "sections": load}

@@ -25,17 +25,24 @@ Format ``kinboot-demo/1`` (UTF-8 text, one record per line)::
   name, ...), ``skill``, ``date`` (ISO 8601), ``notes`` (free text; may repeat, one line each).
   Other keys are kept as text. A bare ``#`` line is allowed.
 * **Header**: ``time`` followed by the joint names as in the servo map.
-* **Rows**: time in seconds from 0 (the first sample), strictly increasing, one sample per period
-  of ``1/rate_hz``; these are the real sample times, so they jitter: each period may deviate from
-  ``1/rate_hz`` by up to ``rate_tolerance`` (default 50 %) of a period, and the mean rate must match
-  ``rate_hz`` within 5 %. A gap of a whole number of periods (ticks the recorder had to skip) is
-  rejected unless the loader is called with ``allow_missed_ticks=True``. Angles are model radians,
-  one column per joint; all values are written with 6 decimals. Given the robot model, the loader
-  checks them against the joint limits (plus ``limit_margin``, 0.01 rad); without one, it still
-  rejects any ``|angle| > 2*pi`` as degrees or raw servo units.
+* **Rows**: time in seconds from 0 (the first sample), strictly increasing, one row per tick of the
+  grid ``k / rate_hz``, stamped with the real sample time. Row ``k``'s *lag* ``t_k - k / rate_hz``
+  may be negative by at most ``rate_tolerance`` (default 50 %) of a period (jitter), and positive
+  up to ``max_lag_s`` (default 0.5 s): a recorder whose read stalled samples the overdue ticks back
+  to back, late, until it is on schedule again, which it must be within ``max_lag_s`` of the last
+  stall. The median period must match ``1/rate_hz`` within 5 %. Rows missing from the grid (a lag
+  that holds at whole periods: ticks an older recorder skipped, or rows another tool dropped) are
+  rejected unless the loader is called with ``allow_missed_ticks=True``, which moves the later rows
+  to the ticks they belong to. Angles are model radians, one column per joint; all values are
+  written with 6 decimals. Given the robot model, the loader checks them against the joint limits
+  (plus ``limit_margin``, 0.01 rad); without one, it still rejects any ``|angle| > 2*pi`` as
+  degrees or raw servo units.
 * **Footer** (optional): ``# key: value`` lines after the rows, written by the recorder when the
   file is closed: ``end`` (``complete``, ``stopped``, ``interrupted`` or ``error``), ``samples``
-  (checked against the row count), ``error`` (what stopped the recording), ``overruns``.
+  (checked against the row count), ``error`` (what stopped the recording), ``late_ticks`` (ticks
+  sampled more than 0.4 of a period after they were due) and ``max_lag_ms`` (the largest lateness).
+  Files from older recorders carry ``overruns`` (ticks skipped) instead; like any other key it is
+  kept as text.
 
 :func:`load_demonstration` validates all of this and rejects a bad file with a
 :class:`DemonstrationFileError` that names the file, the line and the column. Nothing is ever
@@ -60,15 +67,27 @@ from .robotmodel import RAW_MAX, RAW_MIN, RobotModel
 FORMAT = "kinboot-demo/1"
 DECIMALS = 6
 REQUIRED_KEYS = ("format", "robot", "rate_hz", "units", "joints")
-# Per-period tolerance: |period - 1/rate| <= RATE_TOLERANCE / rate.
+# A row may be this fraction of a period early for its tick k / rate; later than this, it is behind schedule.
 RATE_TOLERANCE = 0.5
-# The mean period over the file must match 1/rate to this fraction (checked from 10 periods on).
+# No row may lag its tick by more than this (s), and rows behind schedule must be on schedule again within it.
+MAX_LAG_S = 0.5
+# The median period must match 1/rate to this fraction (checked from 10 periods on; the median, because
+# a stall and its catch-up make one long and a few short periods).
 MEAN_RATE_TOLERANCE = 0.05
 # Angles may exceed the joint limits by this much (rad): servo quantisation at the limit (1 unit
 # is 0.0051 rad) plus float rounding.
 LIMIT_MARGIN = 0.01
 _KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _META_RE = re.compile(r"^#\s*([^:]*?)\s*:\s?(.*)$")
+
+
+class TimeGridError(ValueError):
+    """Sample times that do not fit the grid ``k / rate_hz``; ``row``: the 0-based offending row, or
+    None when the rate as a whole is wrong."""
+
+    def __init__(self, message: str, row: int | None):
+        super().__init__(message)
+        self.row = row
 
 
 class DemonstrationFileError(ValueError):
@@ -369,20 +388,121 @@ def _looks_like_units(path, col: str, values: np.ndarray, first_line: int) -> No
         line=first_line + row, column=col)
 
 
+def check_times(
+    times: np.ndarray,
+    rate_hz: float,
+    rate_tolerance: float = RATE_TOLERANCE,
+    max_lag_s: float = MAX_LAG_S,
+    allow_missed_ticks: bool = False,
+) -> np.ndarray:
+    """Check sample times (from 0 at the first sample) against the grid ``k / rate_hz``; returns
+    the tick ``k`` of each row.
+
+    From 10 periods on, the median period must match ``1/rate_hz`` within 5 %. Row ``i`` is on
+    tick ``i``; its lag ``times[i] - i / rate_hz`` must be at least ``-rate_tolerance`` periods and
+    at most ``max_lag_s``. Rows behind schedule (lag over ``rate_tolerance`` periods) must be on
+    schedule again within ``max_lag_s`` of the last stall (a lag that grew by more than half the
+    tolerance), as a recorder that samples overdue ticks back to back is. Rows missing from the
+    grid show as a lag that holds at a whole number ``m >= 1`` of periods for three rows; with
+    ``allow_missed_ticks``, that row and all later ones move ``m`` ticks on (a row just before
+    another gap may stay on its tick, as a late row). Raises :class:`TimeGridError` naming the row.
+    """
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if not (0.0 <= rate_tolerance < 1.0):
+        raise ValueError(f"rate_tolerance must be in [0, 1) (a fraction of a period), got {rate_tolerance!r}")
+    if not (isinstance(max_lag_s, (int, float)) and max_lag_s > 0):
+        raise ValueError(f"max_lag_s must be a positive number of seconds, got {max_lag_s!r}")
+    period = 1.0 / float(rate_hz)
+    if t.size >= 11:  # a wrong rate_hz, before the grid reports it row by row
+        typical = float(np.median(np.diff(t)))
+        if abs(typical - period) > MEAN_RATE_TOLERANCE * period:
+            raise TimeGridError(f"the samples come at {1 / typical:.3f} Hz (median period {typical * 1e3:.1f} ms), "
+                                f"but rate_hz says {rate_hz:g} Hz", None)
+    tol = rate_tolerance * period + 10.0 ** -DECIMALS  # the file rounds times to 6 decimals
+    grid = f"the grid of 1/rate_hz = {period * 1e3:.1f} ms"
+    ticks = np.arange(t.size)
+    shift = 0  # whole periods missing before the current row (allow_missed_ticks)
+
+    def lag_of(i: int) -> float:
+        return float(t[i] - (i + shift) * period)
+
+    def missed(i: int) -> int:
+        """m >= 1 if row i lags m whole periods and the next two rows (one at the end) hold that lag,
+        all within half the tolerance, else 0: after a stall, the rows catch up instead."""
+        if i + 1 >= t.size:
+            return 0
+        lags = np.array([lag_of(j) for j in range(i, min(i + 3, t.size))])
+        m = int(round(lags[0] / period))
+        steady = np.all(np.abs(lags - m * period) <= 0.5 * tol) and np.all(np.abs(np.diff(lags)) <= 0.5 * tol)
+        return m if m >= 1 and steady else 0
+
+    since: int | None = None  # behind schedule: the first row after the last stall
+    i = 0
+    while i < t.size:
+        tick = i + shift
+        lag = lag_of(i)
+        if lag < -tol:
+            raise TimeGridError(
+                f"row {i + 1} at {t[i]:.6f} s is {-lag * 1e3:.1f} ms early for its tick {tick} "
+                f"({tick * period:.6f} s on {grid}); rows may be late (a recorder catching up) but not "
+                f"early by more than rate_tolerance = {rate_tolerance:.0%} of a period (an extra row, or "
+                f"the wrong rate_hz?)", i)
+        if lag <= tol:  # on schedule
+            since = None
+            ticks[i] = tick
+            i += 1
+            continue
+        if allow_missed_ticks and (m := missed(i)):  # m ticks missing before row i: move on
+            shift += m
+            since = None
+            continue
+        if since is None or lag > lag_of(i - 1) + 0.5 * tol:  # fell behind, or further behind: a stall
+            since = i
+        a = since
+        behind_s = t[i] - t[a]
+        if lag > max_lag_s or behind_s > max_lag_s:
+            m = 0
+            for j in range(a, i + 1):
+                m = m or missed(j)
+            if m and not allow_missed_ticks:
+                hint = (f"; a lag that holds at {m} whole period(s) looks like {m} missed tick(s) (rows missing "
+                        f"from the grid: ticks an older recorder skipped, or rows another tool dropped): if so, "
+                        f"load with allow_missed_ticks=True")
+            elif allow_missed_ticks:
+                hint = " (and not missed ticks, which hold the lag at whole periods)"
+            else:
+                hint = ""
+            if lag > max_lag_s:
+                raise TimeGridError(
+                    f"row {i + 1} at {t[i]:.6f} s is {lag * 1e3:.0f} ms behind its tick {tick} "
+                    f"({tick * period:.6f} s on {grid}), more than max_lag_s = {max_lag_s:g} s: a stall that "
+                    f"long means this is not a regular recording{hint}", i)
+            raise TimeGridError(
+                f"row {a + 1} at {t[a]:.6f} s is {lag_of(a) * 1e3:.0f} ms behind its tick {a + shift} on {grid}, "
+                f"and the rows are still {lag * 1e3:.0f} ms behind {behind_s:.3f} s later (row {i + 1}) without "
+                f"another stall; a recorder that fell behind samples the overdue ticks back to back and is on "
+                f"schedule again within max_lag_s = {max_lag_s:g} s{hint}", a)
+        ticks[i] = tick
+        i += 1
+    return ticks
+
+
 def load_demonstration(
     path: str | os.PathLike,
     model: RobotModel | None = None,
     rate_tolerance: float = RATE_TOLERANCE,
     allow_missed_ticks: bool = False,
     limit_margin: float = LIMIT_MARGIN,
+    max_lag_s: float = MAX_LAG_S,
 ) -> Demonstration:
     """Read and validate a demonstration file (see the module docstring for the format).
 
     With ``model``, the columns must be exactly the model's joints (returned in the model's order),
     the ``robot`` metadata must name it, and angles must lie within its joint limits (plus
-    ``limit_margin`` rad). Every period must be within ``rate_tolerance`` (fraction of a period) of
-    ``1/rate_hz``; with ``allow_missed_ticks``, a period may also be close to a whole number of
-    periods (samples the recorder had to skip). Raises :class:`DemonstrationFileError`.
+    ``limit_margin`` rad). Times must fit the grid ``k / rate_hz`` (:func:`check_times`): no row more
+    than ``rate_tolerance`` (fraction of a period) early, none more than ``max_lag_s`` (s, default
+    0.5) late, back on schedule within ``max_lag_s`` of the last stall; with ``allow_missed_ticks``,
+    rows may also be missing from the grid (whole periods). Raises :class:`DemonstrationFileError`.
     """
     path = Path(path)
     try:
@@ -511,30 +631,12 @@ def load_demonstration(
         raise DemonstrationFileError(
             path, f"time is not increasing: {t[k + 1]:g} s after {t[k]:g} s (row {k + 2})",
             line=row_lines[k + 1], column="time")
-    rate = meta["rate_hz"]
-    period = 1.0 / rate
-    if dt.size:
-        ratio = dt / period
-        n_ticks = np.maximum(np.rint(ratio), 1.0) if allow_missed_ticks else np.ones_like(ratio)
-        dev = np.abs(ratio - n_ticks)
-        bad = dev > rate_tolerance
-        if np.any(bad):
-            k = int(np.argmax(bad))
-            hint = ""
-            if not allow_missed_ticks and ratio[k] > 1.5 and abs(ratio[k] - round(ratio[k])) <= rate_tolerance:
-                hint = (f"; this is {round(ratio[k]) - 1} missed tick(s) (recorder overrun), "
-                        f"load with allow_missed_ticks=True to accept")
-            raise DemonstrationFileError(
-                path, f"irregular time: period {dt[k] * 1e3:.1f} ms between rows {k + 1} and {k + 2} "
-                      f"({t[k]:g} s -> {t[k + 1]:g} s) deviates from 1/rate_hz = {period * 1e3:.1f} ms "
-                      f"by more than {rate_tolerance:.0%} of a period{hint}",
-                line=row_lines[k + 1], column="time")
-        if dt.size >= 10:
-            mean_period = float(np.sum(dt) / np.sum(n_ticks))
-            if abs(mean_period - period) > MEAN_RATE_TOLERANCE * period:
-                raise DemonstrationFileError(
-                    path, f"irregular time: the samples come at {1 / mean_period:.3f} Hz on average, "
-                          f"but rate_hz says {rate:g} Hz", line=meta_lines["rate_hz"])
+    try:
+        check_times(t, meta["rate_hz"], rate_tolerance, max_lag_s, allow_missed_ticks)
+    except TimeGridError as e:
+        if e.row is None:
+            raise DemonstrationFileError(path, f"irregular time: {e}", line=meta_lines["rate_hz"]) from None
+        raise DemonstrationFileError(path, f"irregular time: {e}", line=row_lines[e.row], column="time") from None
 
     # units and limits
     for c, name in enumerate(cols):

@@ -11,7 +11,8 @@ All threads share the GIL, so the drawing must be cheap. The default ``draw="svg
 as an SVG of polylines in an ``ipywidgets.HTML`` (about 4 ms of interruptible Python per frame; the
 browser rasterises). ``draw="matplotlib"`` renders a persistent Agg figure to PNG instead: about
 100 ms per frame inside C code that holds the GIL, which delays the servo reads (measured on the
-virtual bus: 18 skipped ticks in 10 s at 2 Hz redraw against 1 without), so it is only an option.
+virtual bus: 18 late ticks, more than 0.4 of a period after due, in 10 s at 2 Hz redraw against 1
+without), so it is only an option.
 
 Typical notebook use::
 
@@ -126,8 +127,8 @@ class LiveView:
         state = ""
         if self.recorder is not None:
             state = "ended" if self.recorder.finished else "recording" if self.recorder.running else ""
-            if self.recorder.overruns:
-                state += f", {self.recorder.overruns} ticks skipped"
+            if self.recorder.late_ticks:
+                state += f", {self.recorder.late_ticks} late ticks (max lag {self.recorder.max_lag_ms:.0f} ms)"
         return f"{self.n_samples} samples, {self.last_t:.1f} s, {r} Hz (target {self.rate_hz:g}) {state}".strip()
 
     def _snapshot(self) -> tuple[np.ndarray, np.ndarray]:

@@ -3,14 +3,17 @@
 The same loop records the real robot, the virtual bus and the simulator, because it only uses the
 :class:`kinboot.robot.Robot` interface and the robot's own clock (``now`` / ``wait_until``).
 
-Scheduling is drift-free: tick ``k`` is due at ``t0 + k / rate_hz`` (``robot.wait_until``). A tick
-that starts more than ``late_fraction`` (default 0.4) of a period after it was due is skipped
-(counted in ``overruns``) and the loop waits for the next tick still ahead, so lateness never
-accumulates. Each sample is stamped with the robot time at which its read began (the servos are
-then read one after the other, a few ms on a 1 Mbps bus); the file stores those real timestamps
-relative to the first sample. So every period lies within ``late_fraction`` of ``1/rate_hz``
-(inside the loader's default 50 % tolerance) except where ticks were skipped, which the loader
-reports unless told ``allow_missed_ticks=True``.
+Scheduling is drift-free and loses nothing: tick ``k`` is due at ``t0 + k / rate_hz``
+(``robot.wait_until``; ``t0`` is when the first read began) and every tick is sampled, as soon as
+possible at or after its due time. When a read stalls (a busy machine, a bus hiccup), the overdue
+ticks are sampled back to back until the loop is on schedule again; the schedule stays the grid,
+so lateness never accumulates and a recording of ``D`` s has ``ceil(D * rate_hz)`` samples whatever
+the stalls (as long as reads are on average faster than the period). Ticks sampled more than
+``late_fraction`` (default 0.4) of a period after they were due are counted (``late_ticks``), and
+the largest lateness is kept (``max_lag_ms``). Each sample is stamped with the robot time at which
+its read began (the servos are then read one after the other, a few ms on a 1 Mbps bus); the file
+stores those real timestamps relative to the first sample, so sample ``k`` lies at or after
+``k / rate_hz``, which is what the loader checks (:func:`kinboot.demo_io.check_times`).
 
 Stopping: :meth:`Recorder.stop` (a notebook button), a duration, or Ctrl-C. Samples are written and
 flushed one by one by a :class:`kinboot.demo_io.DemonstrationWriter`, so when a servo fails or the
@@ -37,7 +40,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .demo_io import Demonstration, DemonstrationWriter
+from .demo_io import Demonstration, DemonstrationWriter, TimeGridError, check_times
 from .robot import Robot
 
 OnSample = Callable[[int, float, np.ndarray], None]
@@ -74,7 +77,8 @@ class RecordingResult:
     period_error_median_ms: float
     period_error_p99_ms: float
     period_error_max_ms: float
-    overruns: int
+    late_ticks: int  # ticks sampled more than late_fraction of a period after they were due
+    max_lag_ms: float  # the largest lateness of a tick (ms)
     stop_reason: str  # "duration", "stop", "interrupt" or "error"
     limit_excess: dict[str, float] = field(default_factory=dict)
 
@@ -92,7 +96,8 @@ class RecordingResult:
             "period_error_median_ms": self.period_error_median_ms,
             "period_error_p99_ms": self.period_error_p99_ms,
             "period_error_max_ms": self.period_error_max_ms,
-            "overruns": self.overruns,
+            "late_ticks": self.late_ticks,
+            "max_lag_ms": self.max_lag_ms,
             "stop_reason": self.stop_reason,
             "path": None if self.path is None else str(self.path),
         }
@@ -165,7 +170,8 @@ class Recorder:
         self._stop = threading.Event()
         self._times: list[float] = []
         self._q: list[np.ndarray] = []
-        self.overruns = 0
+        self.late_ticks = 0  # ticks sampled more than late_fraction of a period after they were due
+        self._max_lag_s = 0.0
         self._thread: threading.Thread | None = None
         self._outcome: RecordingResult | BaseException | None = None
         self._used = False
@@ -180,6 +186,11 @@ class Recorder:
     @property
     def n_samples(self) -> int:
         return len(self._times)
+
+    @property
+    def max_lag_ms(self) -> float:
+        """The largest lateness of a tick so far (ms): how long after its due time its read began."""
+        return self._max_lag_s * 1e3
 
     @property
     def running(self) -> bool:
@@ -251,30 +262,32 @@ class Recorder:
         if self.writer is None and self.path is not None:
             self.writer = DemonstrationWriter(self.path, robot.joint_names, self.meta, overwrite=self.overwrite)
         writer = self.writer
-        t0 = robot.now()
-        t_end = math.inf if duration_s is None else t0 + duration_s - 1e-9 * max(1.0, duration_s)
         late = self.late_fraction * self.period
         k = 0
         reason = "stop"
-        t_first: float | None = None
+        t0 = t_first = None
+        t_end = math.inf
         callback = self.on_sample
         t = None
         try:
             while not self._stop.is_set():
-                due = t0 + k * self.period
-                if due >= t_end:
-                    reason = "duration"
-                    break
-                robot.wait_until(due)
-                t = robot.now()
-                if t > due + late:  # late: skip to the next tick that is still ahead
-                    k_next = max(k + 1, math.ceil((t - t0) / self.period - 1e-9))
-                    self.overruns += k_next - k
-                    k = k_next
-                    continue
+                if t0 is None:  # tick 0 is now: the grid starts when the first read begins
+                    t = t0 = t_first = robot.now()
+                    if duration_s is not None:
+                        t_end = t0 + duration_s - 1e-9 * max(1.0, duration_s)
+                else:
+                    due = t0 + k * self.period
+                    if due >= t_end:
+                        reason = "duration"
+                        break
+                    robot.wait_until(due)  # returns at once when the tick is overdue: catch up
+                    t = robot.now()
+                    lag = t - due
+                    if lag > late:
+                        self.late_ticks += 1
+                    if lag > self._max_lag_s:
+                        self._max_lag_s = lag
                 q = robot.read_positions()
-                if t_first is None:
-                    t_first = t
                 if writer is not None:
                     writer.write(t, q)
                 self._times.append(t)
@@ -289,15 +302,21 @@ class Recorder:
                         callback = None
                 k += 1
         except KeyboardInterrupt as e:
-            raise self._fail(e, t, t0, t_first, interrupted=True) from e
+            raise self._fail(e, t, t_first, interrupted=True) from e
         except Exception as e:
-            raise self._fail(e, t, t0, t_first, interrupted=False) from e
+            raise self._fail(e, t, t_first, interrupted=False) from e
         result = self._result(reason)
-        self._close_writer({"end": "complete" if reason == "duration" else "stopped",
-                            "overruns": self.overruns})
-        if result.overruns:
-            warnings.warn(f"Recorder: {result.overruns} tick(s) skipped because sampling ran late "
-                          f"(achieved {result.achieved_rate_hz:.2f} Hz of {self.rate_hz:g} Hz)", stacklevel=2)
+        self._close_writer({"end": "complete" if reason == "duration" else "stopped", **self._lateness()})
+        if result.late_ticks:
+            warnings.warn(f"Recorder: {result.late_ticks} tick(s) sampled late (more than {self.late_fraction:.0%} "
+                          f"of a period after due; max lag {result.max_lag_ms:.1f} ms); none was skipped: the "
+                          f"overdue ticks were sampled back to back, each with its real time", stacklevel=2)
+        try:
+            check_times(result.demonstration.times, self.rate_hz)
+        except TimeGridError as e:
+            warnings.warn(f"Recorder: load_demonstration's defaults will reject this recording ({e}); reads "
+                          f"slower than the period on average make no {self.rate_hz:g} Hz recording, and after a "
+                          f"long stall the file loads with a larger max_lag_s", stacklevel=2)
         if result.limit_excess:
             warnings.warn(f"Recorder: joints went beyond their limits (rad over): {result.limit_excess}; "
                           f"load_demonstration will reject the file unless limit_margin allows it", stacklevel=2)
@@ -307,24 +326,27 @@ class Recorder:
         if self.writer is not None and not self.writer.closed:
             self.writer.close(footer)
 
-    def _fail(self, exc: BaseException, t_tick: float | None, t0: float, t_first: float | None,
+    def _lateness(self) -> dict[str, Any]:
+        """Footer keys: how many ticks were sampled late, and the largest lateness."""
+        return {"late_ticks": self.late_ticks, "max_lag_ms": f"{self.max_lag_ms:.3f}"}
+
+    def _fail(self, exc: BaseException, t_tick: float | None, t_first: float | None,
               interrupted: bool) -> RecordingError:
         """Close the file valid and build the error: which servo, which sample, when, where saved."""
         sid = getattr(exc, "servo_id", None)
         n = self.writer.n_samples if self.writer is not None else len(self._times)
-        origin = t_first if t_first is not None else t0
         if t_tick is None or (self._times and t_tick == self._times[-1]):
             try:  # failed outside a read (waiting, writing): now
                 t_tick = self.robot.now()
             except Exception:  # the clock may be gone with the robot
-                t_tick = self._times[-1] if self._times else origin
-        t_rel = t_tick - origin
+                t_tick = self._times[-1] if self._times else t_first
+        t_rel = 0.0 if t_tick is None or t_first is None else t_tick - t_first
         who = ""
         if sid is not None:
             ids = list(self.robot.model.servo_ids)
             joint = f" ({self.robot.joint_names[ids.index(sid)]})" if sid in ids else ""
             who = f" at servo {sid}{joint},"
-        footer = {"end": "interrupted" if interrupted else "error", "overruns": self.overruns}
+        footer = {"end": "interrupted" if interrupted else "error", **self._lateness()}
         if not interrupted:
             footer["error"] = f"{type(exc).__name__}{who.rstrip(',')}: {exc}"
         saved = "kept in memory only (no file)"
@@ -358,7 +380,7 @@ class Recorder:
         return RecordingResult(
             demonstration=demo, path=self.path, rate_hz=self.rate_hz, achieved_rate_hz=achieved,
             period_error_median_ms=med, period_error_p99_ms=p99, period_error_max_ms=mx,
-            overruns=self.overruns, stop_reason=reason, limit_excess=excess,
+            late_ticks=self.late_ticks, max_lag_ms=self.max_lag_ms, stop_reason=reason, limit_excess=excess,
         )
 
 
@@ -382,7 +404,8 @@ def recorder_jitter_benchmark(robot: Robot, duration_s: float, rate_hz: float = 
     """Record ``duration_s`` in memory and report timing: samples, achieved rate, period error.
 
     Keys: ``samples``, ``expected_samples``, ``duration_s``, ``rate_hz``, ``achieved_rate_hz``,
-    ``period_error_median_ms``, ``period_error_p99_ms``, ``period_error_max_ms``, ``overruns``.
+    ``period_error_median_ms``, ``period_error_p99_ms``, ``period_error_max_ms``, ``late_ticks``,
+    ``max_lag_ms``.
     """
     res = Recorder(robot, rate_hz=rate_hz, torque_off=torque_off).run(duration_s)
     out = res.summary()

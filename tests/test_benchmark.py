@@ -61,7 +61,14 @@ def test_quick_report_side_by_side_checks(quick_report):
     assert 0 < report["ga_overhead_share"] < 1
     r = d["recorder"]
     assert r["samples"] == report["recorder_samples"] and 0 < r["samples"] <= r["expected_samples"]
-    assert r["samples"] + r["overruns"] >= r["expected_samples"]  # a busy machine skips ticks, and counts them
+    # every tick is sampled, late ones too (an emulator starved of CPU may end the run early: reported)
+    assert r["samples"] == r["expected_samples"] or (r["completed"] is False and r["error"])
+    assert isinstance(r["late_ticks"], int) and r["late_ticks"] >= 0 and report["recorder_late_ticks"] == r["late_ticks"]
+    for key in ("max_lag_ms", "lag_median_ms", "lag_p99_ms"):
+        assert _is_number(r[key]) and r[key] >= 0, key
+    assert r["lag_median_ms"] <= r["lag_p99_ms"] <= r["max_lag_ms"] + 1e-3  # lag from the times = the recorder's
+    c = r["clock_only"]
+    assert c["samples"] == math.ceil(c["duration_s"] * 20 - 1e-9) and isinstance(c["late_ticks"], int)
     assert report["posture_frames"] == report["settings"]["posture_frames"]
 
 

@@ -290,32 +290,115 @@ def test_rejects_time_not_starting_at_zero(good_file):
     rejects(good_file, "time must start at 0")
 
 
+def line_of_row(path: Path, row: int) -> int:
+    """1-based line number of data row ``row`` (0-based)."""
+    return first_row(path.read_text().splitlines()) + row + 1
+
+
+def save_times(tmp_path, times, name="t.csv") -> Path:
+    d = make_demo(len(times))
+    d.times = np.asarray(times, dtype=float)
+    return save_demonstration(d, tmp_path / name)
+
+
 def test_rejects_irregular_time(good_file):
     rewrite(good_file, lambda ls: set_cell(ls, 20, "time", f"{19 / RATE + 0.001:.6f}"))  # 1 ms after the previous
-    e = rejects(good_file, "irregular time: period")
-    assert e.column == "time"
+    e = rejects(good_file, "irregular time: row 21 at 0.951000 s is 49.0 ms early for its tick 20")
+    assert e.column == "time" and e.line == line_of_row(good_file, 20)
+
+
+def test_accepts_a_late_sample_then_back_to_back_catch_up(tmp_path):
+    # what the recorder writes after a 67 ms stall: tick 50 late, ticks 51, 52 read back to back, 53 on time
+    t = np.arange(100) / RATE
+    t[50:53] = 50 / RATE + 0.067 + np.array([0.0, 0.005, 0.010])
+    demo = load_demonstration(save_times(tmp_path, t), model=MODEL)
+    np.testing.assert_allclose(demo.times, t, atol=1e-6)  # the real times, as written
+    assert demo.n_samples == 100
+
+
+def test_rejects_an_early_sample_beyond_tolerance(tmp_path):
+    t = np.arange(60) / RATE
+    t[30] = 30 / RATE - 0.4 / RATE  # 40 % of a period early: jitter
+    assert load_demonstration(save_times(tmp_path, t, "ok.csv")).n_samples == 60
+    t[30] = 30 / RATE - 0.6 / RATE  # 60 %: no recorder samples a tick before it is due
+    p = save_times(tmp_path, t)
+    e = rejects(p, "row 31 at 1.470000 s is 30.0 ms early for its tick 30 .*rate_tolerance = 50% of a period")
+    assert e.line == line_of_row(p, 30) and e.column == "time"
+    assert load_demonstration(p, rate_tolerance=0.7).n_samples == 60
+
+
+def test_rejects_a_lag_beyond_max_lag_s(tmp_path):
+    # a 0.6 s stall at tick 30, then the overdue ticks back to back (5 ms each) until on time again
+    t = np.arange(80) / RATE
+    k = np.arange(30, 80)
+    t[30:] = np.maximum(k / RATE, 30 / RATE + 0.6 + 0.005 * (k - 30))
+    p = save_times(tmp_path, t)
+    e = rejects(p, "irregular time: row 31 at 2.100000 s is 600 ms behind its tick 30 .*more than max_lag_s = 0.5 s: "
+                   "a stall that long means this is not a regular recording$")
+    assert e.line == line_of_row(p, 30) and e.column == "time"
+    assert load_demonstration(p, max_lag_s=1.0).n_samples == 80
+
+
+def test_rejects_rows_that_stay_behind(tmp_path):
+    # from row 31 on every row is 30 ms (0.6 of a period) late and never catches up: no recorder does that
+    t = np.arange(80) / RATE
+    t[30:] += 0.030
+    p = save_times(tmp_path, t)
+    e = rejects(p, "row 31 at 1.530000 s is 30 ms behind its tick 30 .*still 30 ms behind 0.550 s later "
+                   "\\(row 42\\) without another stall.*within max_lag_s = 0.5 s$")
+    assert e.line == line_of_row(p, 30)
+    rejects(p, "and not missed ticks", allow_missed_ticks=True)
+    assert load_demonstration(p, max_lag_s=5.0).n_samples == 80
 
 
 def test_rejects_gap_but_allows_it_as_missed_ticks(good_file):
     rewrite(good_file, lambda ls: ls[: first_row(ls) + 15] + ls[first_row(ls) + 16:-1])  # drop a row and the count
-    rejects(good_file, "1 missed tick\\(s\\).*allow_missed_ticks=True")
+    e = rejects(good_file, "row 16 .* behind its tick 15 .*1 missed tick\\(s\\).*allow_missed_ticks=True")
+    assert e.line == line_of_row(good_file, 15) and e.column == "time"
     assert load_demonstration(good_file, allow_missed_ticks=True).n_samples == 39
 
 
+def test_allows_several_gaps_as_missed_ticks(tmp_path):
+    # another tool's file with ticks 10, 25 and 26 missing (and 11 ticks, more than max_lag_s, from 50)
+    keep = np.setdiff1d(np.arange(120), [10, 25, 26, *range(50, 61)])
+    p = save_times(tmp_path, keep / RATE)
+    rejects(p, "row 11 .*1 missed tick\\(s\\)")
+    demo = load_demonstration(p, allow_missed_ticks=True)
+    np.testing.assert_allclose(demo.times, keep / RATE, atol=1e-6)
+    jittered = keep / RATE + np.random.default_rng(7).uniform(-0.004, 0.004, keep.size)
+    jittered[0] = 0.0
+    assert load_demonstration(save_times(tmp_path, jittered, "jit.csv"), allow_missed_ticks=True).n_samples == keep.size
+    p2 = save_times(tmp_path, np.setdiff1d(np.arange(120), np.arange(50, 61)) / RATE, "big.csv")
+    rejects(p2, "row 51 .*550 ms behind its tick 50 .*more than max_lag_s .*11 missed tick\\(s\\)")
+
+
+def test_accepts_an_older_recorders_file_with_overruns(good_file):
+    rewrite(good_file, lambda ls: ls + ["# overruns: 0"])  # the footer key recorders wrote before late_ticks
+    assert load_demonstration(good_file, model=MODEL).meta["overruns"] == "0"
+
+
 def test_accepts_jitter_within_tolerance(tmp_path):
-    d = make_demo(200, seed=3)
     rng = np.random.default_rng(5)
-    d.times = np.arange(200) / RATE + rng.uniform(0, 0.02, 200)  # up to 40 % of a period late
-    d.times[0] = 0.0
-    assert load_demonstration(save_demonstration(d, tmp_path / "j.csv"), model=MODEL).n_samples == 200
-    rejects(tmp_path / "j.csv", "irregular time", rate_tolerance=0.1)
+    t = np.arange(200) / RATE + rng.uniform(-0.02, 0.02, 200)  # up to 40 % of a period early or late
+    t[0] = 0.0
+    p = save_times(tmp_path, t, "j.csv")
+    assert load_demonstration(p, model=MODEL).n_samples == 200
+    rejects(p, "irregular time: row .* early", rate_tolerance=0.1)
 
 
 def test_rejects_wrong_mean_rate(tmp_path):
     d = make_demo(40)
-    d.times = np.arange(40) / 22.0  # every period 9 % short: within the per-period tolerance
+    d.times = np.arange(40) / 22.0  # every period 9 % short
     p = save_demonstration(d, tmp_path / "r.csv")
-    rejects(p, "22.000 Hz on average, but rate_hz says 20 Hz")
+    e = rejects(p, "22.000 Hz \\(median period 45.5 ms\\), but rate_hz says 20 Hz")
+    assert e.line == p.read_text().splitlines().index("# rate_hz: 20") + 1
+
+
+def test_rejects_bad_time_arguments(good_file):
+    with pytest.raises(ValueError, match="max_lag_s"):
+        load_demonstration(good_file, max_lag_s=0.0)
+    with pytest.raises(ValueError, match="rate_tolerance"):
+        load_demonstration(good_file, rate_tolerance=1.5)
 
 
 def test_rejects_angle_outside_limits(good_file):

@@ -208,7 +208,7 @@ def test_background_recording_with_live_view_is_the_shipped_way(sim, tmp_path):
     finally:
         teacher.detach()
     demo = load_demonstration(res.path, model=sim.model)
-    assert demo.meta["source"] == "sim" and res.overruns == 0
+    assert demo.meta["source"] == "sim" and res.late_ticks == 0 and res.max_lag_ms < 1e-6  # the sim's own clock
     assert np.array_equal(demo.q, np.round(reference.q, 6))
     ro = sim.rollout(demo.q, control_hz=20.0, base="lying_back", hold_s=1.5)
     assert not stands(ro) and ro.head_z.max() < 0.5 * sim.standing_head_z
@@ -228,13 +228,14 @@ def test_teacher_hand_on_the_virtual_bus(sim, tmp_path):
         try:
             vb.set_hand_motion(bus_hand_motion(teacher, t0=vb.now()))
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # a skipped tick when the machine is busy
+                warnings.simplefilter("ignore")  # a late tick when the machine is busy
                 res = Recorder(robot, path=tmp_path / "vb.csv", meta={"skill": "standup", "source": "virtual"}).run(2.5)
         finally:
             vb.set_hand_motion(None)
             robot.close()
-    demo = load_demonstration(res.path, model=m, allow_missed_ticks=res.overruns > 0)
-    assert abs(demo.n_samples + res.overruns - 50) <= 1
+    # every tick is sampled however busy the machine; lateness on the real clock is not asserted here
+    demo = load_demonstration(res.path, model=m, max_lag_s=60.0)
+    assert demo.n_samples == res.n_samples == 50
     knees = m.index(["r_knee", "l_knee"])
     assert np.ptp(demo.q[:, knees], axis=0).min() > 1.0  # the tuck is in the file
     # every recorded posture is one the teacher passed through (servo quantisation, read-out time)

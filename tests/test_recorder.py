@@ -34,16 +34,18 @@ class ServoTimeout(Exception):
 
 
 class FakeRobot(Robot):
-    """``now()`` moves only in ``wait_until`` and by ``read_cost[k]`` during read ``k``.
+    """``now()`` moves only in ``wait_until`` and by ``read_cost.get(k, base_cost)`` during read ``k``.
 
     Positions are a smooth function of time, so each sample can be checked against its timestamp.
     ``fail_at={k: exc}`` raises ``exc`` on read ``k``.
     """
 
-    def __init__(self, t_start: float = 1000.0, read_cost=None, fail_at=None, torque_fail=None):
+    def __init__(self, t_start: float = 1000.0, read_cost=None, fail_at=None, torque_fail=None,
+                 base_cost: float = 0.0):
         self.model = MODEL
         self.t = t_start
         self.t_start = t_start
+        self.base_cost = base_cost
         self.read_cost = read_cost or {}
         self.fail_at = fail_at or {}
         self.torque_fail = torque_fail
@@ -68,7 +70,7 @@ class FakeRobot(Robot):
         if k in self.fail_at:
             raise self.fail_at[k]
         q = self.pose(self.t)
-        self.t += self.read_cost.get(k, 0.0)
+        self.t += self.read_cost.get(k, self.base_cost)
         return q
 
     def _command_positions(self, idx, q, speed):
@@ -84,7 +86,8 @@ def test_records_exactly_duration_times_rate(tmp_path):
     robot = FakeRobot()
     p = tmp_path / "d.csv"
     res = Recorder(robot, rate_hz=RATE, path=p, meta={"skill": "wave"}).run(3.0)
-    assert res.n_samples == 60 and res.stop_reason == "duration" and res.overruns == 0
+    assert res.n_samples == 60 and res.stop_reason == "duration"
+    assert res.late_ticks == 0 and res.max_lag_ms == 0.0
     assert res.achieved_rate_hz == pytest.approx(RATE)
     assert res.period_error_median_ms == pytest.approx(0.0, abs=1e-6)
     assert res.period_error_p99_ms == pytest.approx(0.0, abs=1e-6)
@@ -95,6 +98,7 @@ def test_records_exactly_duration_times_rate(tmp_path):
     np.testing.assert_allclose(res.demonstration.q, demo.q, atol=1e-6)
     assert demo.meta["skill"] == "wave" and demo.meta["source"] == "FakeRobot"
     assert demo.meta["end"] == "complete" and demo.meta["robot"] == MODEL.name
+    assert demo.meta["late_ticks"] == "0" and demo.meta["max_lag_ms"] == "0.000"
 
 
 def test_60s_gives_1200_samples():
@@ -117,31 +121,72 @@ def test_torque_off_all_or_chosen_joints_and_left_off():
         Recorder(FakeRobot(), joints=["nose"])
 
 
-def test_drift_free_scheduling_under_late_ticks(tmp_path):
-    # read 10 takes 2.4 periods (ticks 11, 12 skipped), read 20 takes 1.3 periods (tick 23 starts 0.3 of
-    # a period late: sampled anyway), read 30 takes 1.6 periods (tick 33 is 0.6 late: skipped).
-    robot = FakeRobot(read_cost={10: 0.12, 20: 0.065, 30: 0.08})
+def test_stalled_reads_are_caught_up_never_skipped(tmp_path):
+    from kinboot.liveview import LiveView
+
+    # reads take 4 ms; read 10 stalls 165 ms (3.3 periods): ticks 11, 12, 13 are overdue and sampled back
+    # to back (115, 69 and 23 ms late), tick 14 is on time again. Read 20 takes 65 ms: tick 21 starts 15 ms
+    # late (under 0.4 of a period: not counted). Read 30 takes 80 ms: tick 31 is 30 ms late.
+    robot = FakeRobot(read_cost={10: 0.165, 20: 0.065, 30: 0.08}, base_cost=0.004)
     p = tmp_path / "late.csv"
-    with pytest.warns(UserWarning, match="3 tick\\(s\\) skipped"):
-        res = Recorder(robot, rate_hz=RATE, path=p).run(3.0)
+    rec = Recorder(robot, rate_hz=RATE, path=p)
+    view = LiveView(MODEL.joint_names, quiet=True).attach(rec)
+    with pytest.warns(UserWarning, match="4 tick\\(s\\) sampled late .*max lag 115.0 ms\\); none was skipped"):
+        res = rec.run(3.0)
     t = res.demonstration.times
+    assert res.n_samples == 60  # every tick of 3 s at 20 Hz
+    assert res.late_ticks == 4 and res.max_lag_ms == pytest.approx(115.0)
     # every wait is on the grid t0 + k/rate: lateness never accumulates
     ks = (np.array(robot.waits) - robot.t_start) * RATE
     np.testing.assert_allclose(ks, np.rint(ks), atol=1e-6)
-    assert t[10] == pytest.approx(10 / RATE)
-    assert t[11] == pytest.approx(13 / RATE)  # ticks 11 and 12 skipped
-    assert t[21] == pytest.approx(23 / RATE + 0.015)  # late sample, stamped when its read began
-    assert t[22] == pytest.approx(24 / RATE)  # back on the grid
-    assert t[31] == pytest.approx(34 / RATE)  # tick 33 skipped
-    assert res.overruns == 3
-    assert res.n_samples == 60 - 3
-    assert t[-1] == pytest.approx(59 / RATE)  # the last sample is still on tick 59
-    # the file holds the real timestamps: the gaps are reported unless accepted as missed ticks
-    with pytest.raises(ValueError, match="missed tick"):
-        load_demonstration(p, model=MODEL)
-    demo = load_demonstration(p, model=MODEL, allow_missed_ticks=True)
+    expected = np.arange(60) / RATE
+    expected[[11, 12, 13]] = [0.665, 0.669, 0.673]  # back to back, each stamped when its read began
+    expected[21] = 1.065
+    expected[31] = 1.58
+    np.testing.assert_allclose(t, expected, atol=1e-9)
+    assert np.all(t >= np.arange(60) / RATE - 1e-12)  # never early for its tick
+    np.testing.assert_allclose(res.demonstration.q, [robot.pose(robot.t_start + x) for x in t], atol=1e-12)
+    # the file holds the real times and loads as it is
+    demo = load_demonstration(p, model=MODEL)
     np.testing.assert_allclose(demo.times, t, atol=1e-6)
-    assert demo.meta["overruns"] == "3"
+    assert demo.meta["late_ticks"] == "4" and demo.meta["max_lag_ms"] == "115.000"
+    assert "overruns" not in demo.meta
+    assert view.status().endswith("ended, 4 late ticks (max lag 115 ms)")
+
+
+def test_a_long_slow_spell_still_samples_every_tick(tmp_path):
+    # reads 0..39 take 65 ms (1.3 periods), then 4 ms: the loop falls 15 ms further behind each tick
+    # (600 ms at tick 40), then catches up back to back; every tick is sampled
+    robot = FakeRobot(read_cost={k: 0.065 for k in range(40)}, base_cost=0.004)
+    p = tmp_path / "slow.csv"
+    with pytest.warns(UserWarning) as w:
+        res = Recorder(robot, rate_hz=RATE, path=p).run(6.0)
+    messages = [str(x.message) for x in w]
+    assert any("51 tick(s) sampled late" in m and "max lag 600.0 ms" in m for m in messages)
+    assert any("load_demonstration's defaults will reject this recording" in m for m in messages)
+    assert res.n_samples == 120
+    expected = np.arange(120) / RATE
+    expected[:41] = np.arange(41) * 0.065
+    expected[41:54] = 2.6 + 0.004 * np.arange(1, 14)
+    np.testing.assert_allclose(res.demonstration.times, expected, atol=1e-9)
+    assert res.late_ticks == 51 and res.max_lag_ms == pytest.approx(600.0)  # ticks 2..52 over 20 ms late
+    # more than max_lag_s behind: not a regular recording for the loader's defaults
+    with pytest.raises(ValueError, match="row 35 at 2.210000 s is 510 ms behind its tick 34 .*max_lag_s = 0.5 s: "
+                                         "a stall that long means this is not a regular recording$"):
+        load_demonstration(p, model=MODEL)  # (and no hint at missed ticks: the lag does not hold)
+    assert load_demonstration(p, model=MODEL, max_lag_s=1.0).n_samples == 120
+
+
+def test_reads_always_slower_than_the_period_are_no_recording_at_that_rate(tmp_path):
+    robot = FakeRobot(base_cost=0.065)  # every read 1.3 periods: every tick sampled, at 15.4 Hz
+    with pytest.warns(UserWarning) as w:
+        res = Recorder(robot, rate_hz=RATE, path=tmp_path / "s.csv").run(2.0)
+    messages = [str(x.message) for x in w]
+    assert any("38 tick(s) sampled late" in m for m in messages)
+    assert any("defaults will reject" in m and "15.385 Hz" in m for m in messages)
+    assert res.n_samples == 40 and res.achieved_rate_hz == pytest.approx(1 / 0.065)
+    with pytest.raises(ValueError, match="15.385 Hz \\(median period 65.0 ms\\), but rate_hz says 20 Hz"):
+        load_demonstration(res.path, model=MODEL, max_lag_s=10.0)
 
 
 def test_servo_failure_mid_recording_keeps_samples_on_disk(tmp_path):
@@ -271,8 +316,9 @@ def test_jitter_benchmark_dict():
     robot = FakeRobot(read_cost={5: 0.06})
     out = recorder_jitter_benchmark(robot, 2.0)
     assert out["samples"] == out["expected_samples"] == 40
-    assert out["overruns"] == 0 and out["achieved_rate_hz"] == pytest.approx(RATE)
-    # read 5 overruns its period by 10 ms: sample 6 starts 10 ms late, its two periods are off by 10 ms
+    assert out["late_ticks"] == 0 and out["achieved_rate_hz"] == pytest.approx(RATE)
+    # read 5 runs 10 ms past its period: sample 6 starts 10 ms late, its two periods are off by 10 ms
+    assert out["max_lag_ms"] == pytest.approx(10.0)
     assert out["period_error_max_ms"] == pytest.approx(10.0)
     assert out["period_error_median_ms"] == pytest.approx(0.0, abs=1e-6)
     assert robot.torque_calls == []  # the benchmark leaves torque alone
@@ -346,6 +392,7 @@ def test_live_view_stop_button_stops_recording():
 
 
 # ----------------------------------------------------------------------------- virtual bus (pty)
+BUSY_LAG_S = 60.0  # real clock: how late a busy machine makes a tick is measured by benchmarks, not asserted
 @pytest.fixture
 def virtual_robot():
     """DynamixelRobot on the virtual bus through its pseudo-terminal; a hand waves both elbows."""
@@ -369,13 +416,11 @@ def test_virtual_bus_recording(virtual_robot, tmp_path):
     robot, vb = virtual_robot
     p = tmp_path / "vb.csv"
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # an overrun warning when the machine is busy
+        warnings.simplefilter("ignore")  # a late-tick warning when the machine is busy
         res = Recorder(robot, path=p, meta={"skill": "wave"}).run(2.0)
-    # every tick is accounted for; on a loaded machine a slow read may cost a skipped tick
-    assert abs(res.n_samples + res.overruns - 40) <= 1
-    assert abs(res.n_samples - 40) <= 1 + res.overruns
+    assert res.n_samples == 40  # every tick is sampled, however busy the machine (late ones catch up)
     assert not robot.torque.any()  # compliant for teaching, and left so
-    demo = load_demonstration(p, model=robot.model, allow_missed_ticks=res.overruns > 0)
+    demo = load_demonstration(p, model=robot.model, max_lag_s=BUSY_LAG_S)
     assert demo.n_samples == res.n_samples and demo.meta["source"] == "DynamixelRobot"
     elbows = [robot.joint_names.index(n) for n in ("r_elbow", "l_elbow")]
     assert np.ptp(demo.q[:, elbows], axis=0).min() > 1.0  # the hand's waving is in the file
@@ -398,7 +443,7 @@ def test_virtual_bus_servo_fault_keeps_samples(virtual_robot, tmp_path):
     e = ei.value
     assert isinstance(e.__cause__, OverloadError) and e.servo_id == 7
     assert "servo 7" in str(e) and "sample 5" in str(e) and str(p) in str(e)
-    demo = load_demonstration(p, model=robot.model, allow_missed_ticks=True)
+    demo = load_demonstration(p, model=robot.model, max_lag_s=BUSY_LAG_S)
     assert demo.n_samples == 5 and demo.meta["end"] == "error" and "OverloadError" in demo.meta["error"]
 
 
@@ -414,5 +459,5 @@ def test_virtual_bus_cable_pulled_keeps_samples(virtual_robot, tmp_path):
         Recorder(robot, path=p, on_sample=pull).run(2.0)
     e = ei.value
     assert e.servo_id is not None and f"servo {e.servo_id}" in str(e) and e.sample_index == 6
-    demo = load_demonstration(p, model=robot.model, allow_missed_ticks=True)
+    demo = load_demonstration(p, model=robot.model, max_lag_s=BUSY_LAG_S)
     assert demo.n_samples == 6 and "ServoTimeout" in demo.meta["error"]
