@@ -148,6 +148,19 @@ class Demonstration:
     def duration_s(self) -> float:
         return float(self.times[-1] - self.times[0]) if self.n_samples else 0.0
 
+    def on_grid(self, rate_hz: float | None = None) -> "Demonstration":
+        """The demonstration resampled (linearly, joint by joint) at ``t = k / rate_hz`` from its first
+        sample, so that sample index x period is exact time. Late samples of a recording (a stall the
+        recorder caught up on) then sit where they belong; a file already on the grid is unchanged."""
+        rate = float(rate_hz or self.rate_hz)
+        t = self.times - self.times[0]
+        grid = np.arange(int(np.floor(t[-1] * rate + 1e-6)) + 1) / rate if self.n_samples else t
+        if grid.shape == t.shape and np.allclose(t, grid, rtol=0.0, atol=0.5 * 10.0 ** -DECIMALS):
+            return Demonstration(t, self.q.copy(), self.joint_names, {**self.meta, "rate_hz": rate}, self.path)
+        q = np.column_stack([np.interp(grid, t, self.q[:, j]) for j in range(self.q.shape[1])]) \
+            if self.n_samples else self.q
+        return Demonstration(grid, q, self.joint_names, {**self.meta, "rate_hz": rate}, self.path)
+
     def to_frame(self):
         """A pandas DataFrame indexed by ``time`` (s) with one column per joint (rad)."""
         import pandas as pd

@@ -7,7 +7,8 @@ simulated teacher (:mod:`kinboot.teacher`) moves the joints through designed key
 supporting the torso, and the ordinary recorder samples the joints at 20 Hz through the robot
 interface. Timing is uneven and the hands tremble a little (all from a seed).
 
-* stand-up: lying on the back -> legs tucked, arms pressing behind -> sitting -> squat -> standing;
+* stand-up: lying on the back -> legs thrown up, swung down with the arms thrusting back (sit-up) ->
+  sitting on the heels propped on the hands -> pushed onto the feet -> deep squat -> standing;
   the teacher's hand carries the torso the whole way (the support the robot lacks on replay).
 * walking: a few steps forward: lateral sway with hip and ankle roll, the unloaded leg lifted and
   swung forward; the teacher's hand steadies the torso and moves it forward.
@@ -50,35 +51,62 @@ def flat_ankle(torso_pitch: float, hip: float, knee: float) -> float:
 
 def standup_keys(sim: SimRobot, rng: np.random.Generator, variation: float = 0.0) -> list[KeyPosture]:
     """Key postures of a supported get-up from lying on the back (``variation`` scales the changes
-    between attempts in a session)."""
+    between attempts in a session).
+
+    The get-up of small humanoids: throw the legs up, swing them down while the arms thrust back
+    (the sit-up), fold the legs to sit on the heels, get onto the feet, then rise from the deep
+    squat. The teacher's hand carries the torso through it, so what the hand did is missing from the
+    joints: the arms do not prop the sitting robot, nothing moves its weight over its feet.
+    """
     m = sim.model
     v = lambda s: 1.0 + variation * rng.uniform(-s, s)  # noqa: E731
     lie = pose(m)
-    tuck = pose(m, hip_pitch=-1.9 * v(0.1), knee=2.3 * v(0.08), shoulder_pitch=2.2 * v(0.1),
-                ankle_pitch=flat_ankle(LYING_PITCH, -1.9, 2.3) * 0.6)
-    sit_pitch = -0.7 * v(0.2)
-    sit = pose(m, hip_pitch=-2.35, knee=2.55, shoulder_pitch=2.55 * v(0.02),
-               ankle_pitch=flat_ankle(sit_pitch, -2.35, 2.55))
-    squat_pitch = 0.25 * v(0.3)
-    squat = pose(m, hip_pitch=-2.2 * v(0.05), knee=2.5 * v(0.03), shoulder_pitch=0.8 * v(0.2), elbow=-0.4,
-                 ankle_pitch=flat_ankle(squat_pitch, -2.2, 2.5))
-    half = pose(m, hip_pitch=-1.1, knee=1.6, shoulder_pitch=1.2, ankle_pitch=flat_ankle(0.15, -1.1, 1.6))
+    ready = pose(m, shoulder_pitch=2.3 * v(0.05), shoulder_roll=1.45, elbow=-2.2, hip_pitch=-0.9 * v(0.2),
+                 knee=1.8 * v(0.1), ankle_pitch=-1.5)
+    legs_up = pose(m, shoulder_pitch=1.6 * v(0.1), shoulder_roll=0.3, elbow=1.0, hip_pitch=-2.55, knee=0.0,
+                   ankle_pitch=0.95)
+    swing = pose(m, shoulder_pitch=2.5, shoulder_roll=1.65, elbow=-2.2, hip_pitch=-1.25 * v(0.15), knee=0.0,
+                 ankle_pitch=-0.75)
+    sit_pitch = -0.3 * v(0.3)
+    # the teacher's hand holds the sitting torso up, so the arms are not shown propping it on the floor
+    sit = pose(m, hip_pitch=-2.45, knee=2.55, shoulder_pitch=1.8 * v(0.02),
+               ankle_pitch=flat_ankle(sit_pitch, -2.45, 2.55))
+    push_pitch = 0.1 * v(0.5)
+    push = pose(m, hip_pitch=-2.6, knee=2.6, shoulder_pitch=1.8 * v(0.05), ankle_pitch=flat_ankle(push_pitch, -2.6, 2.6))
+    squat = pose(m, push, shoulder_pitch=1.5 * v(0.1))
+    rise = [pose(m, shoulder_pitch=0.25, hip_pitch=-2.25, knee=2.3 * v(0.05), ankle_pitch=-0.55),
+            pose(m, shoulder_pitch=0.3, hip_pitch=-2.5, knee=2.05 * v(0.05), ankle_pitch=-0.75),
+            pose(m, shoulder_pitch=1.1, hip_pitch=-0.5 * v(0.2), knee=1.2, ankle_pitch=-0.65)]
     stand = pose(m)
     lying = torso_pose_on_ground(sim, lie, LYING_PITCH)
-    tucked = torso_pose_on_ground(sim, tuck, LYING_PITCH)
     sitting = torso_pose_on_ground(sim, sit, sit_pitch)
     feet_x = _feet_x(sim, sit, sitting)
+    on_feet = lambda q: torso_pose_on_ground(sim, q, flat_pitch(q, m), feet_x)  # noqa: E731
     keys = [
         KeyPosture(0.0, lie, lying),
-        KeyPosture(0.8, lie, lying),
-        KeyPosture(2.0, tuck, tucked),
-        KeyPosture(3.4, sit, sitting),
-        KeyPosture(4.6, squat, torso_pose_on_ground(sim, squat, squat_pitch, feet_x)),
-        KeyPosture(5.6, half, torso_pose_on_ground(sim, half, 0.15, feet_x)),
-        KeyPosture(6.6, stand, torso_pose_on_ground(sim, stand, 0.0, feet_x)),
-        KeyPosture(7.5, stand, torso_pose_on_ground(sim, stand, 0.0, feet_x)),
+        KeyPosture(0.6, lie, lying),
+        KeyPosture(0.9, ready, torso_pose_on_ground(sim, ready, LYING_PITCH)),
+        KeyPosture(1.5, legs_up, torso_pose_on_ground(sim, legs_up, LYING_PITCH)),
+        KeyPosture(2.0, swing, torso_pose_on_ground(sim, swing, -0.8)),
+        KeyPosture(3.0, sit, sitting),
+        KeyPosture(3.3, sit, sitting),
+        KeyPosture(3.7, push, on_feet(push)),
+        KeyPosture(4.1, push, on_feet(push)),
+        KeyPosture(4.7, squat, on_feet(squat)),
+        KeyPosture(5.0, squat, on_feet(squat)),
+        KeyPosture(6.0, rise[0], on_feet(rise[0])),
+        KeyPosture(6.6, rise[1], on_feet(rise[1])),
+        KeyPosture(7.4, rise[2], on_feet(rise[2])),
+        KeyPosture(8.2, stand, on_feet(stand)),
+        KeyPosture(8.6, stand, on_feet(stand)),
     ]
     return humanise(keys, rng, timing_jitter=0.15)
+
+
+def flat_pitch(q: np.ndarray, model: RobotModel) -> float:
+    """Torso pitch at which the right sole of posture ``q`` lies flat (inverse of :func:`flat_ankle`)."""
+    n = model.joint_names
+    return -float(q[n.index("r_hip_pitch")] + q[n.index("r_knee")] + q[n.index("r_ankle_pitch")])
 
 
 def _feet_x(sim: SimRobot, q: np.ndarray, torso: tuple) -> float:
@@ -183,10 +211,16 @@ def make_session(sim: SimRobot, seed: int = 3, path: Path | None = None, minutes
     q = np.concatenate(parts)
     n_keep = int(round(minutes * 60.0 * 20.0))
     q = q[:n_keep]
+    # pybullet's joint limits are soft: where the floor pushes an arm against its stop, the joint passes it
+    # by a few hundredths of a radian. A servo cannot; clip, and say by how much in the notes.
+    m = sim.model
+    excess = float(max(np.max(q - m.upper), np.max(m.lower - q), 0.0))
+    q = m.clip(q)
     times = np.arange(len(q)) / 20.0
-    return Demonstration(times, q, list(sim.model.joint_names),
-                         {"robot": sim.model.name, "rate_hz": 20.0, "skill": "standup+walk", "source": "sim-teacher",
-                          "notes": f"{k} attempts concatenated (seed {seed}); time is nominal 20 Hz"})
+    return Demonstration(times, q, list(m.joint_names),
+                         {"robot": m.name, "rate_hz": 20.0, "skill": "standup+walk", "source": "sim-teacher",
+                          "notes": f"{k} attempts concatenated (seed {seed}); time is nominal 20 Hz; angles clipped "
+                                   f"to the joint limits (largest excess {excess:.4f} rad)"})
 
 
 def bus_hand_motion(teacher: SimulatedTeacher, t0: float) -> Callable[[float], dict[int, int]]:

@@ -54,7 +54,7 @@ class EvolveConfig:
     max_gap_factor: float = 3.0  # a time gene may stretch to this many times the seed's mean gap
     control_hz: float = 20.0  # commands per second (one sync write per tick on hardware)
     trial_s: float | None = None  # fixed trial length; None = demo length + hold (stand-up) / 8 s (walk)
-    hold_s: float = 1.5  # stand-up: the last posture is held this long inside the trial
+    hold_s: float = 3.0  # stand-up: the last posture is held this long inside the trial (it must stand through it)
     lead_in_s: float = 0.5  # from the demonstration's first posture to the motion's, before the motion
     fitness: str | None = None  # "module:function" of a rollout; None = the skill's
     abort: bool = True  # early abort of clearly failed trials
@@ -121,7 +121,7 @@ class SkillProblem:
         paths = [cfg.demo] if isinstance(cfg.demo, str) else list(cfg.demo)
         if not paths:
             raise ValueError("EvolveConfig.demo: give a demonstration file (or a list of them)")
-        self.demos = [load_demonstration(_resolve_path(p), model=self.model) for p in paths]
+        self.demos = [load_demonstration(_resolve_path(p), model=self.model).on_grid() for p in paths]
         self.demo = self.demos[0]
         self.sim_config = sim_config
         self.posture = make_posture_model(cfg.posture_method, cfg.latent_dim, lower=self.model.lower,
@@ -216,6 +216,19 @@ class SkillProblem:
 
     def evaluate(self, chromosome: np.ndarray, sim: SimRobot) -> tuple[float, dict]:
         return self.score(self.play(sim, self.targets(chromosome)))
+
+    def play_held(self, sim: SimRobot, chromosome: np.ndarray, extra_s: float = 5.0) -> Rollout:
+        """The motion played with its last posture held ``extra_s`` s beyond the trial, with no abort:
+        does an evolved get-up keep standing after the time the fitness looked at?"""
+        hz = self.cfg.control_hz
+        n_lead = max(1, int(round(self.cfg.lead_in_s * hz)))
+        targets = self.targets(chromosome)[: int(round(self.trial_s * hz)) + 1 - n_lead]  # what the trial played
+        trial_s, abort = self.trial_s, self.abort
+        try:
+            self.trial_s, self.abort = trial_s + extra_s, None
+            return self.play(sim, targets)
+        finally:
+            self.trial_s, self.abort = trial_s, abort
 
     def replay_demo(self, sim: SimRobot) -> tuple[Rollout, float, dict]:
         """The raw demonstration replayed without the teacher (the paper's Fig. 3)."""

@@ -5,10 +5,12 @@ A user's own fitness is any importable ``module:function`` taking a rollout and 
 object ``rule(t, head_z, tilt, standing_head_z) -> bool`` built from plain parameters.
 
 Stand-up (the paper): the **sum of head heights** over the rollout, sampled at the control rate over
-a fixed trial length. Abort rule: once the get-up should have lifted the head (``lift_time`` s,
-by default when the demonstrated motion has ended), a head below ``threshold`` x the standing
-head height ends the trial; the samples not played score zero, so an aborted trial never scores
-more than it would have.
+a fixed trial length. Abort rule: once the get-up should have lifted the robot (``lift_time`` s,
+by default when the demonstrated motion has ended), the trial goes on only while the robot
+stands: a head below ``threshold`` (80 %) x the standing head height, or a torso more than
+``max_tilt`` (30 deg) from upright, ends it; the samples not played score zero. So the hold at
+the end is a test of standing: a get-up that topples or slumps in it loses the rest of the trial
+(without the rule, a lunge that tops out high and falls can outscore a get-up that stays up).
 
 Walking (the paper): the **distance travelled forward** (torso, along x) from the start, without
 falling. Walking means staying upright: the torso within 30 deg of vertical and the head at >= 75 %
@@ -57,13 +59,15 @@ def standup_fitness(ro: Rollout) -> float:
 
 @dataclass(frozen=True)
 class StandupAbort:
-    """Abort once the head is below ``threshold`` x standing height after ``lift_time`` s."""
+    """After ``lift_time`` s, abort as soon as the robot does not stand: head below ``threshold`` x
+    standing height or torso tilted more than ``max_tilt`` rad (the :func:`stands` criteria)."""
 
     lift_time: float
-    threshold: float = 0.4
+    threshold: float = 0.8
+    max_tilt: float = math.radians(30)
 
     def __call__(self, t: float, head_z: float, tilt: float, standing_head_z: float) -> bool:
-        return t >= self.lift_time and head_z < self.threshold * standing_head_z
+        return t >= self.lift_time and (head_z < self.threshold * standing_head_z or tilt > self.max_tilt)
 
 
 def walking_upright(ro: Rollout) -> np.ndarray:

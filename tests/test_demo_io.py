@@ -500,3 +500,19 @@ def test_rejects_not_utf8(tmp_path):
     p = tmp_path / "b.csv"
     p.write_bytes(b"\x80\x81\x00binary")
     rejects(p, "not UTF-8")
+
+
+def test_on_grid_puts_late_samples_where_they_belong():
+    """A caught-up stall (samples 3 and 4 late, then back to back) resamples onto t = k / rate."""
+    rate = 20.0
+    t = np.arange(8) / rate
+    t[3] += 0.04
+    t[4] += 0.005
+    q = np.column_stack([np.sin(t), 2 * t])  # joint 2 is linear in time: exact after resampling
+    demo = Demonstration(t, q, ["a", "b"], {"rate_hz": rate})
+    g = demo.on_grid()
+    assert np.allclose(g.times, np.arange(8) / rate)
+    assert np.allclose(g.q[:, 1], 2 * g.times)
+    assert np.allclose(g.q[[0, 1, 2, 5, 6, 7]], q[[0, 1, 2, 5, 6, 7]])
+    on = Demonstration(np.arange(8) / rate, q, ["a", "b"], {"rate_hz": rate})
+    assert np.array_equal(on.on_grid().q, q) and on.on_grid().rate_hz == rate

@@ -85,6 +85,8 @@ def test_standup_fitness_and_stands_rule():
     rule = StandupAbort(lift_time=2.0)
     assert not rule(1.0, 0.03, 1.5, 0.35)  # before the get-up should have lifted the head
     assert rule(2.5, 0.03, 1.5, 0.35) and not rule(2.5, 0.3, 0.1, 0.35)
+    assert rule(2.5, 0.25, 0.1, 0.35)  # after it: a slump below 80 % of the standing head height ends the trial
+    assert rule(2.5, 0.34, np.radians(35), 0.35)  # and so does a torso tilted past 30 deg
 
 
 def test_walk_fitness_penalises_falls():
