@@ -156,9 +156,9 @@ class Demonstration:
         t = self.times - self.times[0]
         grid = np.arange(int(np.floor(t[-1] * rate + 1e-6)) + 1) / rate if self.n_samples else t
         if grid.shape == t.shape and np.allclose(t, grid, rtol=0.0, atol=0.5 * 10.0 ** -DECIMALS):
-            return Demonstration(t, self.q.copy(), self.joint_names, {**self.meta, "rate_hz": rate}, self.path)
-        q = np.column_stack([np.interp(grid, t, self.q[:, j]) for j in range(self.q.shape[1])]) \
-            if self.n_samples else self.q
+            grid, q = t, self.q.copy()  # already on the grid: the very same numbers
+        else:
+            q = np.column_stack([np.interp(grid, t, self.q[:, j]) for j in range(self.q.shape[1])])
         return Demonstration(grid, q, self.joint_names, {**self.meta, "rate_hz": rate}, self.path)
 
     def to_frame(self):

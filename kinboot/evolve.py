@@ -183,21 +183,22 @@ class SkillProblem:
         return decode_joints(traj, self.posture.inverse_transform, ts, self.model.lower, self.model.upper)
 
     # ----- trials
-    def play(self, sim: SimRobot, targets: np.ndarray) -> Rollout:
+    def play(self, sim: SimRobot, targets: np.ndarray, extra_hold_s: float = 0.0, use_abort: bool = True) -> Rollout:
         """Play joint goals for the fixed trial length, starting from the demonstration's first posture.
 
         The robot is placed (lying on its back for the stand-up, standing for the walk) in the
         demonstration's first posture and moves to the motion's first posture in ``lead_in_s`` (a
-        smooth ramp inside the trial), so no individual can choose where it starts."""
+        smooth ramp inside the trial), so no individual can choose where it starts. ``extra_hold_s``
+        holds the trial's last goal that much longer (``use_abort=False``: without the abort rule)."""
         hz = self.cfg.control_hz
         n_lead = max(1, int(round(self.cfg.lead_in_s * hz)))
         s = np.linspace(0.0, 1.0, n_lead + 1)[:-1, None]
         s = s * s * (3 - 2 * s)
         lead = self.start_posture * (1 - s) + targets[0] * s
         targets = np.concatenate([lead, targets])[: int(round(self.trial_s * hz)) + 1]
-        hold = max(0.0, self.trial_s - (len(targets) - 1) / hz)
+        hold = max(0.0, self.trial_s + extra_hold_s - (len(targets) - 1) / hz)
         return sim.rollout(targets, control_hz=hz, start=self.start_posture, base=self.skill["base"], hold_s=hold,
-                           abort=self.abort)
+                           abort=self.abort if use_abort else None)
 
     def score(self, ro: Rollout) -> tuple[float, dict]:
         f = float(self.fitness_fn(ro))
@@ -220,15 +221,7 @@ class SkillProblem:
     def play_held(self, sim: SimRobot, chromosome: np.ndarray, extra_s: float = 5.0) -> Rollout:
         """The motion played with its last posture held ``extra_s`` s beyond the trial, with no abort:
         does an evolved get-up keep standing after the time the fitness looked at?"""
-        hz = self.cfg.control_hz
-        n_lead = max(1, int(round(self.cfg.lead_in_s * hz)))
-        targets = self.targets(chromosome)[: int(round(self.trial_s * hz)) + 1 - n_lead]  # what the trial played
-        trial_s, abort = self.trial_s, self.abort
-        try:
-            self.trial_s, self.abort = trial_s + extra_s, None
-            return self.play(sim, targets)
-        finally:
-            self.trial_s, self.abort = trial_s, abort
+        return self.play(sim, self.targets(chromosome), extra_hold_s=extra_s, use_abort=False)
 
     def replay_demo(self, sim: SimRobot) -> tuple[Rollout, float, dict]:
         """The raw demonstration replayed without the teacher (the paper's Fig. 3)."""
