@@ -96,12 +96,13 @@ def _run_sim_sections(settings: BenchSettings, sections: list[str], runner: _Sec
     from kinboot.learn.config import EvolveConfig
     from kinboot.learn.ga import GeneticAlgorithm
     from kinboot.learn.problem import SkillProblem
+    from kinboot.sim import SimRobot
 
     kw: dict[str, Any] = {} if settings.trial_s is None else {"trial_s": settings.trial_s}
     cfg_abort = EvolveConfig(skill="standup", population=settings.population, seed=settings.seed, **kw)
     cfg_noabort = dataclasses.replace(cfg_abort, abort=False)
     problem = SkillProblem(cfg_noabort)
-    sim = problem.make_sim()
+    sim = SimRobot(problem.model, config=problem.sim_config)  # the pybullet sections (the bare loop is pybullet)
     try:
         if "eval" in sections and (e := runner.run("eval", lambda: bench_eval(settings, problem, sim))):
             details["eval"] = e

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from kinboot.learn.ga import GAConfig
 from kinboot.learn.skills import SKILLS, STANDUP
+from kinboot.sim.config import ENGINES
 
 __all__ = ["EvolveConfig"]
 
@@ -34,10 +35,13 @@ class EvolveConfig:
     seed: int = 0
     ga: dict = field(default_factory=dict)  # further GAConfig fields (elite, mutation_sigma, ...)
     workers: int = 2
+    engine: str = "pybullet"  # physics engine of the trials: "pybullet" | "mujoco" (kinboot.sim.ENGINES)
 
     def __post_init__(self) -> None:
         if self.skill not in SKILLS:
             raise ValueError(f"EvolveConfig.skill must be one of {sorted(SKILLS)}, got {self.skill!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"EvolveConfig.engine must be one of {ENGINES}, got {self.engine!r}")
 
     def ga_config(self) -> GAConfig:
         return GAConfig(population=self.population, max_generations=self.generations, seed=self.seed, **self.ga)

@@ -27,7 +27,7 @@ from kinboot.learn.trajectory import (
 )
 from kinboot.paths import resolve_path
 from kinboot.posture import make_posture_model
-from kinboot.sim import SimConfig, SimRobot
+from kinboot.sim import SimConfig, SimulatedRobot, make_sim
 
 __all__ = ["SkillProblem", "estimate_period"]
 
@@ -116,7 +116,8 @@ class SkillProblem:
         return decode_joints(traj, self.posture.inverse_transform, ts, self.model.lower, self.model.upper)
 
     # ----- trials
-    def play(self, sim: SimRobot, targets: np.ndarray, extra_hold_s: float = 0.0, use_abort: bool = True) -> Rollout:
+    def play(self, sim: SimulatedRobot, targets: np.ndarray, extra_hold_s: float = 0.0,
+             use_abort: bool = True) -> Rollout:
         """Play joint goals for the fixed trial length, starting from the demonstration's first posture.
 
         The robot is placed (lying on its back for the stand-up, standing for the walk) in the
@@ -148,15 +149,15 @@ class SkillProblem:
             f = float("-inf")
         return f, info
 
-    def evaluate(self, chromosome: np.ndarray, sim: SimRobot) -> tuple[float, dict]:
+    def evaluate(self, chromosome: np.ndarray, sim: SimulatedRobot) -> tuple[float, dict]:
         return self.score(self.play(sim, self.targets(chromosome)))
 
-    def play_held(self, sim: SimRobot, chromosome: np.ndarray, extra_s: float = 5.0) -> Rollout:
+    def play_held(self, sim: SimulatedRobot, chromosome: np.ndarray, extra_s: float = 5.0) -> Rollout:
         """The motion played with its last posture held ``extra_s`` s beyond the trial, with no abort:
         does an evolved get-up keep standing after the time the fitness looked at?"""
         return self.play(sim, self.targets(chromosome), extra_hold_s=extra_s, use_abort=False)
 
-    def replay_demo(self, sim: SimRobot) -> tuple[Rollout, float, dict]:
+    def replay_demo(self, sim: SimulatedRobot) -> tuple[Rollout, float, dict]:
         """The raw demonstration replayed without the teacher (the paper's Fig. 3)."""
         q = self.demo.q
         if self.periodic:  # repeat the recorded steps to fill the trial, as a user would loop it
@@ -167,5 +168,6 @@ class SkillProblem:
         f, info = self.score(ro)
         return ro, f, info
 
-    def make_sim(self) -> SimRobot:
-        return SimRobot(self.model, config=self.sim_config)
+    def make_sim(self) -> SimulatedRobot:
+        """The trial's simulator: ``sim_config`` if given (its engine), else ``cfg.engine`` with defaults."""
+        return make_sim(self.model, config=self.sim_config or SimConfig(engine=self.cfg.engine))

@@ -22,7 +22,7 @@ from typing import TypeVar
 
 from kinboot.learn.config import EvolveConfig
 from kinboot.learn.problem import SkillProblem
-from kinboot.sim import SimConfig, SimRobot
+from kinboot.sim import SimConfig, SimulatedRobot
 
 __all__ = ["PARENT_POLL_S", "WorkerPool", "clear_worker_cache", "make_executor", "map_tasks", "problem_from_json",
            "watch_parent", "worker_problem"]
@@ -30,7 +30,7 @@ __all__ = ["PARENT_POLL_S", "WorkerPool", "clear_worker_cache", "make_executor",
 T = TypeVar("T")
 R = TypeVar("R")
 
-_CACHE: dict[Hashable, tuple[SkillProblem, SimRobot]] = {}
+_CACHE: dict[Hashable, tuple[SkillProblem, SimulatedRobot]] = {}
 PARENT_POLL_S = 0.5  # how often a pool worker checks that the process that made the pool still runs
 
 
@@ -79,7 +79,7 @@ def problem_from_json(cfg_json: str, sim_config: SimConfig | None = None) -> Ski
     return SkillProblem(EvolveConfig.from_dict(json.loads(cfg_json)), sim_config=sim_config)
 
 
-def worker_problem(key: Hashable, build: Callable[[], SkillProblem]) -> tuple[SkillProblem, SimRobot]:
+def worker_problem(key: Hashable, build: Callable[[], SkillProblem]) -> tuple[SkillProblem, SimulatedRobot]:
     """This process's (problem, simulator) for ``key``, made with ``build()`` on first use; a new
     key closes the cached simulator first (one world per process)."""
     if key not in _CACHE:

@@ -14,18 +14,19 @@ SOURCES = ("sim", "virtual", "serial")
 
 def connect(source: str = "sim", *, port: str | None = None, model: RobotModel | str | Path | None = None,
             **options: Any) -> Robot:
-    """Open a robot: ``"sim"`` (pybullet; options: ``config``, ``gui``), ``"virtual"`` (the real
-    Dynamixel backend on an emulated bus served on a pseudo-terminal, stopped when the robot is
-    closed; the emulator is ``robot.virtual_bus``) or ``"serial"`` (a real robot on ``port``, e.g.
-    ``/dev/ttyUSB0``). Further options go to the backend (``DynamixelRobot``'s ``safe_torque``,
-    ``timeout``, ...). Use it as a context manager, or call ``close()``."""
+    """Open a robot: ``"sim"`` (options: ``config``, ``gui``, ``engine``: "pybullet", the default,
+    or "mujoco"), ``"virtual"`` (the real Dynamixel backend on an emulated bus served on a
+    pseudo-terminal, stopped when the robot is closed; the emulator is ``robot.virtual_bus``) or
+    ``"serial"`` (a real robot on ``port``, e.g. ``/dev/ttyUSB0``). Further options go to the backend
+    (``DynamixelRobot``'s ``safe_torque``, ``timeout``, ...). Use it as a context manager, or call
+    ``close()``."""
     if source not in SOURCES:
         raise ValueError(f"connect: source must be one of {SOURCES}, got {source!r}")
     robot_model = model if isinstance(model, RobotModel) else load_robot(model)
     if source == "sim":
-        from kinboot.sim import SimRobot
+        from kinboot.sim import make_sim
 
-        return SimRobot(robot_model, **options)
+        return make_sim(robot_model, **options)
     if source == "virtual":
         from kinboot.hardware.virtual_robot import VirtualBusRobot
 

@@ -8,7 +8,9 @@ from typing import Any
 
 from kinboot.sim.servo import ServoParams
 
-__all__ = ["SimConfig"]
+__all__ = ["ENGINES", "SimConfig"]
+
+ENGINES = ("pybullet", "mujoco")
 
 
 @dataclass
@@ -24,6 +26,11 @@ class SimConfig:
     servo: ServoParams = field(default_factory=ServoParams)
     sensor_delay: float = 0.0  # s: read_positions returns the state this long ago (rounded to steps)
     self_collision: bool = True
+    engine: str = "pybullet"  # physics engine: one of ENGINES
+
+    def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise ValueError(f"SimConfig.engine must be one of {ENGINES}, got {self.engine!r}")
 
     def replace(self, **kw) -> SimConfig:
         """A copy with the given fields changed (``dataclasses.replace``)."""

@@ -20,22 +20,19 @@ import pybullet as pb
 import pybullet_data
 
 from kinboot.core.robotmodel import RobotModel, load_robot
-from kinboot.core.rollout import Rollout, fell_after_upright, quat_tilt
 from kinboot.errors import KinbootError
-from kinboot.robot.interface import Robot
 from kinboot.sim.body_setup import apply_folder_options, check_overlaps, load_error
 from kinboot.sim.config import SimConfig
 from kinboot.sim.servo import AX12Bank
+from kinboot.sim.simulated import SimulatedRobot, SimulationExploded
 
 __all__ = ["SimRobot", "SimulationExploded"]
 
 
-class SimulationExploded(KinbootError, RuntimeError):
-    """The physics produced non-finite or absurd states (names the time and the link/joint)."""
-
-
-class SimRobot(Robot):
+class SimRobot(SimulatedRobot):
     """Simulated Bioloid (or any robot folder) in pybullet behind the robot interface."""
+
+    engine = "pybullet"
 
     def __init__(
         self,
@@ -45,6 +42,8 @@ class SimRobot(Robot):
     ):
         self.model = model if isinstance(model, RobotModel) else load_robot(model)
         self.config = config or SimConfig()
+        if self.config.engine != self.engine:
+            raise ValueError(f"SimRobot: config.engine is {self.config.engine!r} (use make_sim, or engine='pybullet')")
         self.gui = gui
         self._cid = pb.connect(pb.GUI if gui else pb.DIRECT)
         if self._cid < 0:
@@ -152,20 +151,21 @@ class SimRobot(Robot):
         return float(self.head_position()[2])
 
     # ------------------------------------------------------------------ state
-    def _joint_states(self) -> tuple[np.ndarray, np.ndarray]:
+    def joint_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """Present joint angles (rad) and speeds (rad/s), in ``joint_names`` order."""
         st = pb.getJointStates(self.body, self._jidx, physicsClientId=self._cid)
         q = np.fromiter((s[0] for s in st), float, len(st))
         w = np.fromiter((s[1] for s in st), float, len(st))
         return q, w
 
     def head_position(self) -> np.ndarray:
-        """World position (m) of the head link's frame."""
+        """World position (m) of the head link's centre of mass."""
         if self._head < 0:
             return np.array(pb.getBasePositionAndOrientation(self.body, physicsClientId=self._cid)[0])
         return np.array(pb.getLinkState(self.body, self._head, physicsClientId=self._cid)[0])
 
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """Torso position (m) and orientation quaternion (x, y, z, w) in the world."""
+        """Torso centre of mass (m) and orientation quaternion (x, y, z, w) in the world."""
         pos, quat = pb.getBasePositionAndOrientation(self.body, physicsClientId=self._cid)
         return np.array(pos), np.array(quat)
 
@@ -270,31 +270,9 @@ class SimRobot(Robot):
             self._steps += 1
             hist.append(q)
             hist.pop(0)
-        self._check_sane()
-
-    def _check_sane(self) -> None:
-        pos, _ = pb.getBasePositionAndOrientation(self.body, physicsClientId=self._cid)
-        q, w = self._joint_states()
-        wmax = float(np.max(np.abs(w)))
-        if not (math.isfinite(pos[0] + pos[1] + pos[2]) and math.isfinite(float(q.sum())) and math.isfinite(wmax)):
-            raise SimulationExploded(f"t={self._t:.3f} s: non-finite robot state (base {pos})")
-        if abs(pos[2]) > 5.0 or max(abs(pos[0]), abs(pos[1])) > 50.0:
-            raise SimulationExploded(f"t={self._t:.3f} s: torso flew to {np.round(pos, 2)} m")
-        if wmax > 60.0:
-            j = self.model.joint_names[int(np.argmax(np.abs(w)))]
-            raise SimulationExploded(f"t={self._t:.3f} s: joint {j} spins at {wmax:.0f} rad/s")
+        self.check_sane()
 
     # ------------------------------------------------------------------ robot interface
-    def now(self) -> float:
-        """Simulated time (s) since the last :meth:`reset`."""
-        return self._t
-
-    def wait_until(self, t: float) -> None:
-        """Step the physics until simulated time ``t`` (whole steps; at once if ``t`` has passed)."""
-        n = int(math.floor((t - self._t) / self.config.timestep + 1e-9))
-        if n > 0:
-            self.step(n)
-
     def _read_positions(self) -> np.ndarray:
         return self._q_history[0].copy()
 
@@ -302,7 +280,7 @@ class SimRobot(Robot):
         self.bank.command(self._t, idx, q, speed)
 
     def _set_torque(self, idx, enabled) -> None:
-        self.bank.set_torque(idx, enabled, self._joint_states()[0])
+        self.bank.set_torque(idx, enabled, self.joint_states()[0])
 
     # ------------------------------------------------------------------ teacher's hands
     def hand_hold(self, q: np.ndarray, joints: Sequence[str] | None = None, force: float = 3.0,
@@ -330,57 +308,6 @@ class SimRobot(Robot):
         if self._support is not None:
             pb.removeConstraint(self._support, physicsClientId=self._cid)
             self._support = None
-
-    # ------------------------------------------------------------------ rollouts
-    def rollout(
-        self,
-        targets: np.ndarray,
-        control_hz: float = 20.0,
-        start: np.ndarray | None = None,
-        base: str | tuple = "standing",
-        hold_s: float = 0.0,
-        abort: Callable[[float, float, float, float], bool] | None = None,
-    ) -> Rollout:
-        """Reset, then play ``targets`` (T x J joint goals, one per control tick).
-
-        Each tick sends the next goal with the speed that reaches it at the next tick (as playback
-        on the servos does: one sync write per tick). After the last target the robot holds it for
-        ``hold_s``. ``abort(t, head_z, tilt, standing_head_z)`` may stop a clearly failed trial early.
-        """
-        targets = np.asarray(targets, dtype=float)
-        if targets.ndim != 2 or targets.shape[1] != self.model.n_joints:
-            raise ValueError(f"rollout: targets must be (T, {self.model.n_joints}), got {targets.shape}")
-        q0 = targets[0] if start is None else start
-        self.reset(q0, base=base)
-        dt = 1.0 / control_hz
-        n_hold = int(round(hold_s * control_hz))
-        n = targets.shape[0] + n_hold
-        J = self.model.n_joints
-        T = np.zeros(n); Q = np.zeros((n, J)); QC = np.zeros((n, J)); HZ = np.zeros(n)
-        BP = np.zeros((n, 3)); BQ = np.zeros((n, 4)); CT = np.zeros(n, int); FT = np.zeros((n, 2), bool)
-        aborted = False
-        k = 0
-        for k in range(n):
-            t = k * dt
-            self.wait_until(t)
-            goal = targets[min(k, targets.shape[0] - 1)]
-            if k + 1 < targets.shape[0]:
-                nxt = targets[k + 1]
-                self.command_positions(nxt, speed=np.maximum(np.abs(nxt - goal) / dt, 1e-3))
-            q = self.read_positions()
-            pos, quat = self.base_pose()
-            T[k], Q[k], QC[k] = self._t, q, goal
-            HZ[k] = self.head_position()[2]
-            BP[k], BQ[k] = pos, quat
-            CT[k], FT[k] = self.ground_contacts()
-            if abort is not None and abort(T[k], HZ[k], float(quat_tilt(quat)), self.standing_head_z):
-                aborted = True
-                break
-        m = k + 1
-        T, Q, QC, HZ, BP, BQ, CT, FT = (a[:m] for a in (T, Q, QC, HZ, BP, BQ, CT, FT))
-        tilt = quat_tilt(BQ)
-        fell = fell_after_upright(tilt, HZ, self.standing_head_z)
-        return Rollout(T, Q, QC, HZ, BP, BQ, tilt, CT, FT, self.standing_head_z, fell, aborted, n * dt)
 
     def close(self) -> None:
         """Disconnect the physics client; safe to call twice."""

@@ -1,4 +1,5 @@
-"""Pictures of the robot with pybullet's software renderer (no display needed).
+"""Pictures of the robot with pybullet's software renderer, or MuJoCo's off-screen one for a MuJoCo
+robot (no display needed).
 
 ``render_posture`` draws one posture, ``filmstrip`` a row of frames from a rollout (the robot is
 placed kinematically at each recorded state, so nothing is re-simulated), ``save_png`` writes PNG.
@@ -26,10 +27,13 @@ def _camera(cid: int, target, width: int, height: int, yaw: float, pitch: float,
 
 def render(robot, width: int = 320, height: int = 320, yaw: float = 50.0, pitch: float = -15.0,
            distance: float = 0.85, target: Sequence[float] | None = None) -> np.ndarray:
-    """RGB image (H, W, 3) uint8 of a :class:`~kinboot.sim.pybullet_robot.SimRobot`'s current state."""
+    """RGB image (H, W, 3) uint8 of a simulated robot's current state (a MuJoCo robot draws itself,
+    :meth:`~kinboot.sim.mujoco_robot.MjRobot.render_image`, with the same camera)."""
     if target is None:
         pos, _ = robot.base_pose()
         target = (pos[0], pos[1], 0.16)
+    if getattr(robot, "engine", "pybullet") == "mujoco":
+        return robot.render_image(width, height, yaw=yaw, pitch=pitch, distance=distance, target=target)
     view, proj = _camera(robot.client, target, width, height, yaw, pitch, distance)
     img = pb.getCameraImage(width, height, view, proj, renderer=pb.ER_TINY_RENDERER,
                             lightDirection=[1, 1, 2], shadow=1, physicsClientId=robot.client)

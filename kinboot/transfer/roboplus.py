@@ -34,7 +34,7 @@ from kinboot.data.mtn import (
     step_starts,
     write_mtn,
 )
-from kinboot.sim import SimConfig, SimRobot
+from kinboot.sim import SimConfig, SimulatedRobot, make_sim
 
 __all__ = ["START_POSES", "ChainResult", "chain_targets", "clamped_joints", "demo_motion_file", "heading",
            "load_motion", "motion_in_trial", "play_chain", "resolve_pages", "results_table", "success_rate"]
@@ -148,7 +148,7 @@ def heading(quat: np.ndarray) -> float:
     return math.atan2(fy, fx)
 
 
-def play_chain(sim: SimRobot, motion: MotionFile | str | Path, chain: Chain, start: str = "standing",
+def play_chain(sim: SimulatedRobot, motion: MotionFile | str | Path, chain: Chain, start: str = "standing",
                speed: float = 1.0, hold_s: float = 3.0, rate_hz: float = 20.0, max_chain_s: float = 20.0,
                reference_head_z: float | None = None, stand_fraction: float = 0.85,
                stand_tilt_deg: float = 20.0) -> ChainResult:
@@ -197,7 +197,7 @@ def success_rate(configs: Sequence[SimConfig], model: RobotModel, motion: Motion
     mf = load_motion(motion)
     results = []
     for config in configs:
-        with SimRobot(model, config=config) as sim:
+        with make_sim(model, config=config) as sim:
             results.append(play_chain(sim, mf, chain, **play))  # type: ignore[arg-type]
     ok = [bool(succeeded(r)) for r in results]
     return (float(np.mean(ok)) if ok else float("nan")), results
@@ -226,7 +226,7 @@ def demo_motion_file(demos: Sequence[tuple[str, np.ndarray, np.ndarray]], model:
     return write_mtn(mf, path), first
 
 
-def motion_in_trial(problem: Any, sim: SimRobot, motion: MotionFile | str | Path, chain: Chain,
+def motion_in_trial(problem: Any, sim: SimulatedRobot, motion: MotionFile | str | Path, chain: Chain,
                     speed: float = 1.0) -> tuple[Rollout, float, dict[str, Any]]:
     """A motion file's chain scored as one trial of a skill problem (:class:`kinboot.learn.problem.SkillProblem`):
     the same start (the demonstration's first posture and placement), lead-in, trial length, abort

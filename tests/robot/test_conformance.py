@@ -1,6 +1,8 @@
 """The shared robot-interface conformance check over every backend, and over broken ones that must fail it."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pybullet as pb
 import pytest
@@ -10,7 +12,8 @@ from kinboot.hardware.dynamixel_robot import DynamixelRobot
 from kinboot.hardware.virtualbus import VirtualBus
 from kinboot.robot.conformance import check_robot
 from kinboot.robot.interface import MirrorRobot, Robot
-from kinboot.sim import SimRobot
+from kinboot.sim import SimRobot, make_sim
+from kinboot.sim.mujoco_robot import MjRobot
 
 PUSH_TORQUE = 0.1  # N m: a light hand, a fifteenth of the AX-12A's stall torque
 
@@ -36,26 +39,45 @@ def _dynamixel_on_virtual_bus() -> OnVirtualBus:
     return robot
 
 
+def _pushing(target: float, q: float) -> float:
+    return float(np.clip(3.0 * (target - q), -PUSH_TORQUE, PUSH_TORQUE))
+
+
+def _pybullet_hand(sim: SimRobot, ji: int, target: float) -> Callable[[float], None]:
+    def hook(t: float) -> None:
+        q = pb.getJointState(sim.body, ji, physicsClientId=sim.client)[0]
+        pb.setJointMotorControl2(sim.body, ji, pb.TORQUE_CONTROL, force=_pushing(target, q), physicsClientId=sim.client)
+    return hook
+
+
+def _mujoco_hand(sim: MjRobot, dof: int, target: float) -> Callable[[float], None]:
+    qadr = int(sim.mj_model.jnt_qposadr[sim.mj_model.dof_jntid[dof]])
+
+    def hook(t: float) -> None:
+        sim.mj_data.qfrc_applied[dof] = _pushing(target, float(sim.mj_data.qpos[qadr]))
+    return hook
+
+
 def sim_push(robot: Robot, joint: str, target: float):
     """A hand on a simulated joint: before every physics step, a joint torque toward ``target`` (at most
     ``PUSH_TORQUE``); on a mirror it pushes both simulators."""
     sims = [robot.primary, robot.secondary] if isinstance(robot, MirrorRobot) else [robot]
-    hooks = []
+    hooks: list[tuple[SimRobot | MjRobot, Callable[[float], None]]] = []
     for sim in sims:
-        assert isinstance(sim, SimRobot)
-        ji = sim.joint_indices[sim.joint_names.index(joint)]
-
-        def hook(t: float, sim: SimRobot = sim, ji: int = ji) -> None:
-            q = pb.getJointState(sim.body, ji, physicsClientId=sim.client)[0]
-            tau = float(np.clip(3.0 * (target - q), -PUSH_TORQUE, PUSH_TORQUE))
-            pb.setJointMotorControl2(sim.body, ji, pb.TORQUE_CONTROL, force=tau, physicsClientId=sim.client)
-
+        k = sim.joint_names.index(joint)
+        if isinstance(sim, MjRobot):
+            hook = _mujoco_hand(sim, sim.dof_indices[k], target)
+        else:
+            assert isinstance(sim, SimRobot)
+            hook = _pybullet_hand(sim, sim.joint_indices[k], target)
         sim.step_hooks.append(hook)
         hooks.append((sim, hook))
 
     def release() -> None:
         for sim, hook in hooks:
             sim.step_hooks.remove(hook)
+            if isinstance(sim, MjRobot):
+                sim.mj_data.qfrc_applied[:] = 0.0
 
     return release
 
@@ -74,6 +96,8 @@ def bus_push(robot: Robot, joint: str, target: float):
 BACKENDS = {
     "sim": (lambda: SimRobot(), 1.0, sim_push),
     "mirror(sim, sim)": (lambda: MirrorRobot(SimRobot(), SimRobot(), read_from="secondary"), 1.0, sim_push),
+    "mujoco": (lambda: make_sim(engine="mujoco"), 1.0, sim_push),
+    "mirror(pybullet, mujoco)": (lambda: MirrorRobot(SimRobot(), make_sim(engine="mujoco")), 1.0, sim_push),
     "dynamixel(virtual bus)": (_dynamixel_on_virtual_bus, 0.5, bus_push),
 }
 

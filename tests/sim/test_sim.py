@@ -4,12 +4,17 @@ import pytest
 
 from kinboot.core.rollout import quat_tilt
 from kinboot.robot.moves import measure_move
-from kinboot.sim import SimConfig, SimRobot, SimulationExploded
+from kinboot.sim import ENGINES, SimConfig, SimulationExploded, make_sim
+
+
+@pytest.fixture(scope="module", params=ENGINES)
+def engine(request):
+    return request.param
 
 
 @pytest.fixture(scope="module")
-def sim():
-    with SimRobot() as r:
+def sim(engine):
+    with make_sim(engine=engine) as r:
         yield r
 
 
@@ -18,9 +23,14 @@ def test_mass_height_and_joint_effort(sim):
     sim.reset()
     head_top = sim.standing_head_z + 0.025  # head box is 0.05 m tall
     assert 0.37 <= head_top <= 0.40
-    for j in sim.joint_indices:
-        info = pb.getJointInfo(sim.body, j, physicsClientId=sim.client)
-        assert info[10] == pytest.approx(1.5) and info[11] == pytest.approx(6.2)
+    if sim.engine == "pybullet":
+        for j in sim.joint_indices:
+            info = pb.getJointInfo(sim.body, j, physicsClientId=sim.client)
+            assert info[10] == pytest.approx(1.5) and info[11] == pytest.approx(6.2)
+    else:  # the AX-12A is native: stall torque as the force limit, back-EMF as the damping
+        m = sim.mj_model
+        assert np.allclose(m.actuator_forcerange, [[-1.5, 1.5]] * 18)
+        assert np.allclose(m.dof_damping[sim.dof_indices], 1.5 / 6.2)
 
 
 def test_stands_ten_seconds_with_little_drift(sim):
@@ -50,8 +60,8 @@ def test_dropped_from_5cm_lands_standing(sim):
     assert all(sim.ground_contacts()[1])
 
 
-def test_unloaded_90_degree_move_takes_ax12_time():
-    with SimRobot(config=SimConfig(gravity=0.0)) as r:
+def test_unloaded_90_degree_move_takes_ax12_time(engine):
+    with make_sim(config=SimConfig(gravity=0.0, engine=engine)) as r:
         r.reset(base=((0, 0, 1.0), (0, 0, 0, 1)))
         q0 = r.read_positions()[r.model.index("r_elbow")[0]]
         tr = measure_move(r, "r_elbow", q0 + np.pi / 2)  # outward: inward the forearm meets the hip
@@ -68,8 +78,8 @@ def test_same_commands_same_rollout(sim):
     assert not a.fell
 
 
-def test_torque_off_is_compliant_and_torque_limit_stalls():
-    with SimRobot() as r:
+def test_torque_off_is_compliant_and_torque_limit_stalls(engine):
+    with make_sim(engine=engine) as r:
         r.reset()
         r.set_torque(False)
         r.wait_until(2.0)
@@ -77,25 +87,49 @@ def test_torque_off_is_compliant_and_torque_limit_stalls():
     # a servo cannot lift more than its stall torque: arm straight out with a weak servo
     from kinboot.sim.servo import ServoParams
 
-    with SimRobot(config=SimConfig(servo=ServoParams(torque_limit=0.05))) as r:
+    limits = [1.5] * 18
+    limits[0] = 0.05  # a weak r_shoulder_pitch (ID 1) on a robot that stands
+    with make_sim(config=SimConfig(servo=ServoParams(torque_limit=limits), engine=engine)) as r:
         r.reset()
         i = r.model.index("r_shoulder_pitch")[0]
+        assert i == 0
         r.command_positions([0.0], joints=["r_shoulder_pitch"])  # arm forward, horizontal
         r.wait_until(1.5)
         assert r.read_positions()[i] > 1.0  # could not raise it
 
 
-def test_explosion_is_reported():
-    with SimRobot() as r:
+def test_explosion_is_reported(engine):
+    with make_sim(engine=engine) as r:
         r.reset()
-        pb.resetJointState(r.body, r.joint_indices[0], float("nan"), 0.0, physicsClientId=r.client)
-        with pytest.raises(SimulationExploded, match=r"t=.* s: non-finite"):
+        if engine == "pybullet":
+            pb.resetJointState(r.body, r.joint_indices[0], float("nan"), 0.0, physicsClientId=r.client)
+            match = r"pybullet t=.* s: non-finite"
+        else:  # MuJoCo notices the bad state itself (and resets it): still an explosion, never a silent restart
+            r.mj_data.qvel[r.dof_indices[0]] = float("nan")
+            match = r"mujoco t=.* s: unstable"
+        with pytest.raises(SimulationExploded, match=match):
             r.wait_until(0.5)
 
 
-def test_two_clients_in_one_process_are_independent():
-    with SimRobot() as a, SimRobot() as b:
+def test_two_clients_in_one_process_are_independent(engine):
+    with make_sim(engine=engine) as a, make_sim(engine=engine) as b:
         a.reset(); b.reset()
         a.set_torque(False)
         a.wait_until(2.0); b.wait_until(2.0)
         assert a.head_position()[2] < b.head_position()[2] - 0.05
+
+
+def test_pictures_of_both_engines_show_the_robot(engine):
+    from kinboot.sim.render import filmstrip, render
+
+    with make_sim(engine=engine) as r:
+        try:
+            img = render(r, width=96, height=96)
+        except Exception as e:  # MuJoCo needs an OpenGL context (EGL); say so rather than pass silently
+            pytest.skip(f"{engine}: no off-screen rendering here: {e}")
+        assert img.shape == (96, 96, 3) and img.dtype == np.uint8
+        centre, corner = img[30:70, 35:60].astype(float), img[:10, :10].astype(float)
+        assert abs(centre.mean() - corner.mean()) > 10  # the robot differs from the background
+        ro = r.rollout(np.tile(r.model.initial_pose, (5, 1)))
+        strip, times = filmstrip(ro, n_frames=3, robot=r, width=64, height=80)
+        assert strip.shape == (80, 3 * 64, 3) and len(times) == 3
