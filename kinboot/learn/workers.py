@@ -64,13 +64,12 @@ def make_executor(workers: int) -> Executor | None:
 
 
 def map_tasks(executor: Executor, fn: Callable[[T], R], tasks: Sequence[T]) -> list[R]:
-    """``fn`` over ``tasks`` on ``executor``, results in task order. A process pool gets the tasks
-    in chunks, about four per worker (a pool not made by :func:`make_executor` counts as one worker
-    per CPU, the pool's default)."""
-    if isinstance(executor, ProcessPoolExecutor):
-        workers = executor.workers if isinstance(executor, WorkerPool) else (os.cpu_count() or 1)
-        chunk = max(1, len(tasks) // (4 * workers))
-        return list(executor.map(fn, tasks, chunksize=chunk))
+    """``fn`` over ``tasks`` on ``executor``, results in task order.
+
+    Tasks go out one at a time (a process pool's ``chunksize`` 1): a worker takes the next task as
+    soon as it is free, so no worker idles at the end of a generation while another still works
+    through a chunk of slow (not aborted) trials; a task's transfer costs well under a millisecond
+    against tens of milliseconds for a trial."""
     return list(executor.map(fn, tasks))
 
 
