@@ -22,7 +22,7 @@ import numpy as np
 from kinboot.core.robotmodel import RobotModel, load_robot
 from kinboot.core.urdf import read_urdf
 from kinboot.sim.config import SimConfig
-from kinboot.sim.mjcf import COLLISION_GROUP, FLOOR, build_model
+from kinboot.sim.mjcf import COLLISION_GROUP, FLOOR, SUPPORT, build_model
 from kinboot.sim.mujoco_import import mujoco
 from kinboot.sim.mujoco_servo import MjServoBank
 from kinboot.sim.simulated import MAX_JOINT_SPEED, SimulatedRobot, SimulationExploded
@@ -68,6 +68,8 @@ class MjRobot(SimulatedRobot):
         self._head = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, self.model.head_link)
         self._feet = [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, n) for n in self.model.foot_links]
         self._floor = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
+        self._support_eq = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_EQUALITY, SUPPORT)
+        self._support_mocap = int(self.m.body_mocapid[mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, SUPPORT)])
         self._collision = np.flatnonzero((self.m.geom_contype != 0) | (self.m.geom_conaffinity != 0))
         self._collision = self._collision[self._collision != self._floor]
         self.bank = MjServoBank(self.config.servo, self.m, self.d, self._dadr)
@@ -250,6 +252,25 @@ class MjRobot(SimulatedRobot):
     def _set_torque(self, idx, enabled) -> None:
         self._check_open()
         self.bank.set_torque(idx, enabled, self.joint_states()[0])
+
+    # ------------------------------------------------------------------ a hand on the torso
+    def support_torso(self, pos: Sequence[float], quat: Sequence[float] = (0, 0, 0, 1),
+                      max_force: float = 15.0) -> None:
+        """Hold the torso (centre of mass at ``pos``, orientation ``quat`` x, y, z, w) with a weld to a
+        mocap body. ``max_force`` is not expressible in MuJoCo (a weld has no force limit): the hold is
+        as firm as the weld's soft-constraint settings, i.e. like a stand, not like a yielding hand."""
+        del max_force
+        wxyz = _wxyz(quat)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, wxyz)
+        self.d.mocap_pos[self._support_mocap] = np.asarray(pos, float) - rot.reshape(3, 3) @ self.m.body_ipos[
+            self._root_body]
+        self.d.mocap_quat[self._support_mocap] = wxyz
+        self.d.eq_active[self._support_eq] = 1
+
+    def release_torso(self) -> None:
+        """Remove the torso support of :meth:`support_torso` (if any)."""
+        self.d.eq_active[self._support_eq] = 0
 
     # ------------------------------------------------------------------ pictures
     def render_image(self, width: int = 320, height: int = 320, yaw: float = 50.0, pitch: float = -15.0,

@@ -69,6 +69,15 @@ class SimulatedRobot(Robot):
         pose (centre of mass, quaternion x, y, z, w); no physics step."""
 
     @abc.abstractmethod
+    def support_torso(self, pos: Sequence[float], quat: Sequence[float] = (0, 0, 0, 1),
+                      max_force: float = 15.0) -> None:
+        """Hold the torso at a pose (centre of mass, quaternion x, y, z, w), e.g. hanging in the air."""
+
+    @abc.abstractmethod
+    def release_torso(self) -> None:
+        """Remove the torso support of :meth:`support_torso` (if any)."""
+
+    @abc.abstractmethod
     def total_mass(self) -> float:
         """Mass (kg) of every link of the robot together."""
 

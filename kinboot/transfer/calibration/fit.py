@@ -41,6 +41,7 @@ def fit_servo_params(
     refit_iterations: int = 3,
     half_weight: float = 0.1,
     progress: Progress | None = None,
+    engine: str = "pybullet",
 ) -> ServoParams:
     """Per-servo ``max_speed``, ``compliance_slope`` and ``latency`` that make the simulator's move
     times match ``measured`` (from :func:`~kinboot.transfer.calibration.measure.measure_robot` with
@@ -54,7 +55,7 @@ def fit_servo_params(
     whole physics steps (commands act on step boundaries), so it is fitted as a continuous shift,
     then rounded to steps and the other two refitted. Moves never reached on the robot are left out.
     ``progress(stage, rms_s)`` is called per iteration. About ``3 * (iterations + refit_iterations)``
-    simulations of the plan.
+    simulations of the plan, in the simulator of ``engine``.
     """
     from kinboot.sim import SimConfig
 
@@ -62,7 +63,7 @@ def fit_servo_params(
     if iterations < 1 or refit_iterations < 0:
         raise ValueError("fit_servo_params: iterations must be >= 1 and refit_iterations >= 0")
     dt = SimConfig().timestep
-    fit = _Fit.of(measured, model, plan, base, gravity, half_weight, progress)
+    fit = _Fit.of(measured, model, plan, base, gravity, half_weight, progress, engine)
     x = fit.start()
     c = np.zeros(fit.n_servos)
     x, c = fit.levenberg_marquardt(x, c, True, iterations, "fit")
@@ -112,10 +113,11 @@ class _Fit:
     w: np.ndarray
     limb_of: dict[str, str] | None
     progress: Progress | None
+    engine: str
 
     @classmethod
     def of(cls, measured: pd.DataFrame, model: RobotModel, plan: MovePlan, base: ServoParams, gravity: float,
-           half_weight: float, progress: Progress | None) -> _Fit:
+           half_weight: float, progress: Progress | None, engine: str) -> _Fit:
         keys = [m.key for m in plan.moves]
         missing = sorted(set(keys) - set(measured["move"]))
         if missing:
@@ -128,7 +130,7 @@ class _Fit:
         joints = plan.joints
         return cls(model, plan, base, gravity, keys, np.nan_to_num(y), valid,
                    np.array([joints.index(m.joint) for m in plan.moves]), model.index(joints),
-                   np.array([1.0, half_weight]), limbs(model) if gravity == 0.0 else None, progress)
+                   np.array([1.0, half_weight]), limbs(model) if gravity == 0.0 else None, progress, engine)
 
     @property
     def n_servos(self) -> int:
@@ -152,7 +154,8 @@ class _Fit:
         """Simulated [reach, half] times of every move at ``x``, latency 0 (the shift is added outside)."""
         p = _params_with(self.base, self.model, self.jidx, max_speed=np.exp(x[:, 0]),
                          compliance_slope=np.exp(x[:, 1]), latency=np.zeros(self.n_servos))
-        table = simulate_plan(p, self.plan, self.model, gravity=self.gravity, limb_of=self.limb_of)
+        table = simulate_plan(p, self.plan, self.model, gravity=self.gravity, limb_of=self.limb_of,
+                              engine=self.engine)
         return _features(table, self.keys, self.plan.timeout)
 
     def cost(self, f: np.ndarray, c: np.ndarray) -> np.ndarray:

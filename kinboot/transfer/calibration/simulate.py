@@ -20,20 +20,22 @@ from kinboot.transfer.calibration.measure import COLUMNS, go_slowly, measure_sta
 from kinboot.transfer.calibration.plan import MovePlan, Stage
 
 if TYPE_CHECKING:
-    from kinboot.sim import SimRobot
+    from kinboot.sim import SimulatedRobot
 
 __all__ = ["HANG_POSE", "hang", "limbs", "merge_by_limb", "plan_self_collisions", "simulate_plan"]
 
 HANG_POSE = ((0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))  # torso 1 m up, upright
 
 
-def _sim_robot(model: RobotModel, params: ServoParams, gravity: float, self_collision: bool) -> SimRobot:
-    from kinboot.sim import SimConfig, SimRobot
+def _sim_robot(model: RobotModel, params: ServoParams, gravity: float, self_collision: bool,
+               engine: str = "pybullet") -> SimulatedRobot:
+    from kinboot.sim import SimConfig, make_sim
 
-    return SimRobot(model, config=SimConfig(servo=params, gravity=gravity, self_collision=self_collision))
+    return make_sim(model, config=SimConfig(servo=params, gravity=gravity, self_collision=self_collision,
+                                            engine=engine))
 
 
-def hang(sim: SimRobot, q: np.ndarray) -> None:
+def hang(sim: SimulatedRobot, q: np.ndarray) -> None:
     """Reset the simulator in posture ``q`` with the torso fixed in the air (feet off the ground)."""
     sim.reset(q, base=HANG_POSE)
     sim.support_torso(*HANG_POSE, max_force=1e4)
@@ -90,9 +92,9 @@ def merge_by_limb(plan: MovePlan, limb_of: Mapping[str, str]) -> MovePlan:
 
 def simulate_plan(params: ServoParams, plan: MovePlan, model: RobotModel, *, gravity: float = 0.0,
                   merge: bool | None = None, limb_of: Mapping[str, str] | None = None,
-                  traces: list | None = None) -> pd.DataFrame:
-    """Run ``plan`` in :class:`~kinboot.sim.pybullet_robot.SimRobot` with servo ``params``, torso fixed in the air;
-    the same table as :func:`~kinboot.transfer.calibration.measure.measure_robot` (deterministic).
+                  traces: list | None = None, engine: str = "pybullet") -> pd.DataFrame:
+    """Run ``plan`` in the simulator of ``engine`` with servo ``params``, torso fixed in the air; the
+    same table as :func:`~kinboot.transfer.calibration.measure.measure_robot` (deterministic).
 
     Each stage starts from rest in its start posture (a reset, instead of the slow moves; with
     gravity the servos first settle for the plan's settle time) and ends when every joint has
@@ -105,7 +107,7 @@ def simulate_plan(params: ServoParams, plan: MovePlan, model: RobotModel, *, gra
         merge = gravity == 0.0
     run = merge_by_limb(plan, limb_of or limbs(model)) if merge else plan
     rows: list[dict] = []
-    with _sim_robot(model, params, gravity, self_collision=not merge) as sim:
+    with _sim_robot(model, params, gravity, self_collision=not merge, engine=engine) as sim:
         dt = sim.config.timestep
         for stage in run.stages:
             hang(sim, run.stage_posture(model, stage))
