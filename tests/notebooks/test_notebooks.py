@@ -278,3 +278,18 @@ def test_notebook(step, ran, run_dir):
     summary = ran(stem)
     assert summary, f"{step.notebook} wrote no summary.json"
     CHECKS[stem](summary, run_dir / stem, step)
+
+
+# ----------------------------------------------------------------------------- the notebooks that simulate, in MuJoCo
+MUJOCO_STEPS = [s for s in AVAILABLE if s.engine and Path(s.notebook).stem != "05_transfer"]
+
+
+@pytest.mark.notebook
+@pytest.mark.slow
+@pytest.mark.parametrize("step", MUJOCO_STEPS, ids=[s.notebook for s in MUJOCO_STEPS])
+def test_notebook_in_mujoco(step, tmp_path):
+    """The same notebook and the same checks, with ``engine="mujoco"`` (as ``mainjob --engine mujoco``)."""
+    stem = Path(step.notebook).stem
+    summary = run_notebook(step, tmp_path, quick=True, engine="mujoco")
+    assert summary.get("engine") == "mujoco"
+    CHECKS[stem](summary, tmp_path / stem, step)
