@@ -13,6 +13,7 @@ pose and the head are reported at their centres of mass; quaternions are (x, y, 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -21,13 +22,18 @@ import numpy as np
 
 from kinboot.core.robotmodel import RobotModel, load_robot
 from kinboot.core.urdf import read_urdf
+from kinboot.errors import KinbootError
 from kinboot.sim.config import SimConfig
 from kinboot.sim.mjcf import COLLISION_GROUP, FLOOR, SUPPORT, build_model
 from kinboot.sim.mujoco_import import mujoco
 from kinboot.sim.mujoco_servo import MjServoBank
 from kinboot.sim.simulated import MAX_JOINT_SPEED, SimulatedRobot, SimulationExploded
 
-__all__ = ["MjRobot"]
+__all__ = ["MjRobot", "RenderUnavailable"]
+
+
+class RenderUnavailable(KinbootError, RuntimeError):
+    """MuJoCo cannot make an off-screen OpenGL context on this machine (names MUJOCO_GL and the cause)."""
 
 _BASE_QUATS = {  # (x, y, z, w), as SimRobot.reset places the torso
     "standing": (0.0, 0.0, 0.0, 1.0),
@@ -282,7 +288,11 @@ class MjRobot(SimulatedRobot):
             if self._picture is None:  # the model with the URDF's visual shapes, posed like the physics
                 vm = build_model(self.model, self.config, visual=True)
                 self._picture = (vm, mujoco.MjData(vm))
-            self._renderer = mujoco.Renderer(self._picture[0], height, width)
+            try:
+                self._renderer = mujoco.Renderer(self._picture[0], height, width)
+            except Exception as e:  # no OpenGL context here (EGL/OSMesa missing): a picture cannot be made
+                raise RenderUnavailable(f"MuJoCo off-screen rendering (MUJOCO_GL={os.environ.get('MUJOCO_GL')}) "
+                                        f"is not available: {type(e).__name__}: {e}") from None
         vm, vd = self._picture
         vd.qpos[:] = self.d.qpos
         mujoco.mj_kinematics(vm, vd)

@@ -6,6 +6,7 @@ placed kinematically at each recorded state, so nothing is re-simulated), ``save
 """
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -33,12 +34,35 @@ def render(robot, width: int = 320, height: int = 320, yaw: float = 50.0, pitch:
         pos, _ = robot.base_pose()
         target = (pos[0], pos[1], 0.16)
     if getattr(robot, "engine", "pybullet") == "mujoco":
-        return robot.render_image(width, height, yaw=yaw, pitch=pitch, distance=distance, target=target)
+        from kinboot.sim.mujoco_robot import RenderUnavailable
+
+        try:
+            return robot.render_image(width, height, yaw=yaw, pitch=pitch, distance=distance, target=target)
+        except RenderUnavailable as e:
+            robot = _pybullet_stand_in(robot, e)
     view, proj = _camera(robot.client, target, width, height, yaw, pitch, distance)
     img = pb.getCameraImage(width, height, view, proj, renderer=pb.ER_TINY_RENDERER,
                             lightDirection=[1, 1, 2], shadow=1, physicsClientId=robot.client)
     rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
     return rgba[:, :, :3].copy()
+
+
+_STAND_INS: dict = {}
+
+
+def _pybullet_stand_in(robot, why: Exception):
+    """A pybullet robot of the same folder posed like ``robot`` (for a picture where MuJoCo cannot draw)."""
+    from kinboot.sim import SimRobot
+
+    key = str(robot.model.urdf_path)
+    if key not in _STAND_INS:
+        warnings.warn(f"{why}; pictures of the MuJoCo robot are drawn by pybullet's renderer from its state",
+                      RuntimeWarning, stacklevel=3)
+        _STAND_INS[key] = SimRobot(robot.model)
+    stand_in = _STAND_INS[key]
+    pos, quat = robot.base_pose()
+    stand_in.place(robot.joint_states()[0], pos, quat)
+    return stand_in
 
 
 def _with_robot(robot, model):

@@ -133,3 +133,21 @@ def test_pictures_of_both_engines_show_the_robot(engine):
         ro = r.rollout(np.tile(r.model.initial_pose, (5, 1)))
         strip, times = filmstrip(ro, n_frames=3, robot=r, width=64, height=80)
         assert strip.shape == (80, 3 * 64, 3) and len(times) == 3
+
+
+def test_a_mujoco_picture_without_opengl_is_drawn_by_pybullet_from_its_state(monkeypatch):
+    from kinboot.sim.mujoco_robot import MjRobot, RenderUnavailable
+    from kinboot.sim.render import render
+
+    def no_gl(self, *a, **k):
+        raise RenderUnavailable("MuJoCo off-screen rendering (MUJOCO_GL=egl) is not available: test")
+
+    with make_sim(engine="mujoco") as mj, make_sim(engine="pybullet") as pb_robot:
+        monkeypatch.setattr(MjRobot, "render_image", no_gl)
+        q = mj.model.initial_pose.copy()
+        q[mj.model.index("r_shoulder_pitch")[0]] = 0.0  # the right arm forward
+        mj.place(q, (0.0, 0.0, 0.3), (0, 0, 0, 1))
+        pb_robot.place(q, (0.0, 0.0, 0.3), (0, 0, 0, 1))
+        with pytest.warns(RuntimeWarning, match="drawn by pybullet"):
+            img = render(mj, width=64, height=64)
+        assert np.array_equal(img, render(pb_robot, width=64, height=64))  # the same state, the same picture
