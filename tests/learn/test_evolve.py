@@ -38,8 +38,9 @@ def test_seed_chromosome_decodes_within_limits():
 
 
 @pytest.mark.slow
-def test_one_worker_equals_two_workers_equals_dask(tmp_path):
-    cfg = EvolveConfig(**TINY)
+@pytest.mark.parametrize("engine", ["pybullet", "mujoco"])
+def test_one_worker_equals_two_workers_equals_dask(tmp_path, engine):
+    cfg = EvolveConfig(**TINY, engine=engine)
     p = SkillProblem(cfg)
     rng = np.random.default_rng(3)
     X = np.clip(p.seed_chromosome + rng.normal(0, 0.05, size=(4, p.seed_chromosome.size)) * (p.upper - p.lower),
@@ -55,8 +56,9 @@ def test_one_worker_equals_two_workers_equals_dask(tmp_path):
     assert np.array_equal(serial, pooled) and np.array_equal(serial, dasked)
 
 
-def test_resume_equals_uninterrupted(tmp_path):
-    cfg = EvolveConfig(**TINY)
+@pytest.mark.parametrize("engine", ["pybullet", "mujoco"])
+def test_resume_equals_uninterrupted(tmp_path, engine):
+    cfg = EvolveConfig(**TINY, engine=engine)
     ga_a, _, _ = evolve(cfg, tmp_path / "a")
     stopped = []
 
@@ -70,7 +72,7 @@ def test_resume_equals_uninterrupted(tmp_path):
     pd.testing.assert_frame_equal(_history(tmp_path / "a"), _history(tmp_path / "b"))
     assert np.array_equal(ga_a.best.x, ga_b.best.x) and ga_a.best.fitness == ga_b.best.fitness
     cfg_saved = json.loads((tmp_path / "a" / "config.json").read_text())
-    assert cfg_saved["evolve"]["n_control_points"] == 6
+    assert cfg_saved["evolve"]["n_control_points"] == 6 and cfg_saved["evolve"]["engine"] == engine
 
 
 def _rollout(head, tilt=None, x=None, fell=False, aborted=False, standing=0.35):
@@ -154,3 +156,16 @@ def test_several_demonstrations_seed_the_population(tmp_path):
     pop = ga.ask()
     for s in p.seed_chromosomes:
         assert any(np.array_equal(row, s) for row in pop)
+
+
+def test_the_config_engine_runs_the_trials():
+    scores = {}
+    for engine in ("pybullet", "mujoco"):
+        p = SkillProblem(EvolveConfig(**TINY, engine=engine))
+        with p.make_sim() as sim:
+            assert sim.engine == engine
+            scores[engine] = p.evaluate(p.seed_chromosome, sim)[0]
+    assert scores["pybullet"] != scores["mujoco"]  # two engines, two (close) answers
+    assert abs(scores["pybullet"] - scores["mujoco"]) < 0.1 * scores["pybullet"]
+    with pytest.raises(ValueError, match="EvolveConfig.engine must be one of"):
+        EvolveConfig(**TINY, engine="bullet")
