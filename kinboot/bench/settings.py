@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = ["FULL", "QUICK", "SECTIONS", "BenchSettings"]
 
-SECTIONS = ("eval", "generation", "ga", "posture", "recorder")
+SECTIONS = ("eval", "eval_mujoco", "engines", "generation", "ga", "posture", "recorder", "standup_mujoco")
 
 
 @dataclass(frozen=True)
@@ -13,9 +14,12 @@ class BenchSettings:
     """What one benchmark run measures and how often."""
 
     eval_repeats: int = 15  # interleaved kinboot / bare / bare-with-reads rounds (ABBA order)
-    trial_s: float | None = None  # stand-up trial length; None = the skill's (demo + hold, 8.9 s)
-    population: int = 8  # individuals per generation (even, so 2 workers get equal shares)
-    generation_repeats: int = 5  # interleaved rounds of the generation variants (short rounds: less drift)
+    eval_mujoco_repeats: int = 30  # interleaved kinboot / bare MuJoCo rounds (ABBA order; a trial takes ~0.1 s)
+    trial_s: float | None = None  # stand-up trial length; None = the skill's (demo + hold)
+    population: int | None = None  # generation 0 of the stand-up GA; None = notebook 03's population (48)
+    engine_individuals: int = 16  # the first of generation 0 that both engines evaluate (engine_speedup)
+    engine_repeats: int = 4  # interleaved pybullet / MuJoCo rounds (ABBA order)
+    generation_repeats: int = 3  # interleaved rounds of the generation variants (short rounds: less drift)
     dask: bool = True
     ga_generations: int = 3
     ga_population: int = 40  # the GA-overhead run uses EvolveConfig's default population
@@ -26,10 +30,14 @@ class BenchSettings:
     recorder_window_s: float = 10.0
     recorder_control_s: float = 30.0  # the same loop on the bare clock (no bus): the machine's timing floor
     recorder_bus_timeout_s: float = 0.2  # reply timeout on the emulated bus (it shares the CPU; hardware: 0.02)
+    standup_seeds: tuple[int, ...] = (0, 1, 2)  # notebook 03 in MuJoCo, one run per seed
+    standup_params: tuple[tuple[str, Any], ...] = ()  # further notebook 03 parameters; () = its defaults
     seed: int = 0
 
 
 FULL = BenchSettings()
-QUICK = BenchSettings(eval_repeats=2, trial_s=0.5, population=4, generation_repeats=1, ga_generations=2,
-                      ga_population=4, posture_frames=1500, posture_repeats=1, posture_max_dim=3, recorder_s=2.0,
-                      recorder_window_s=1.0, recorder_control_s=1.0)
+QUICK = BenchSettings(eval_repeats=2, eval_mujoco_repeats=2, trial_s=0.5, population=4, engine_individuals=2,
+                      engine_repeats=2, generation_repeats=1, ga_generations=2, ga_population=4, posture_frames=1500,
+                      posture_repeats=1, posture_max_dim=3, recorder_s=2.0, recorder_window_s=1.0,
+                      recorder_control_s=1.0, standup_seeds=(0,),
+                      standup_params=(("population", 4), ("generations", 2), ("workers", 1)))

@@ -46,7 +46,7 @@ def _version(pkg: str) -> str | None:
 
 
 def machine_info() -> dict[str, Any]:
-    """CPU model, cores, Python / pybullet / numpy versions, platform and date."""
+    """CPU model, cores, Python / pybullet / MuJoCo / numpy versions, platform and date."""
     cpu = platform.processor() or "unknown"
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -59,6 +59,8 @@ def machine_info() -> dict[str, Any]:
         "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
         "python": platform.python_version(),
         "pybullet": _version("pybullet"),
+        "mujoco": _version("mujoco"),
+        "papermill": _version("papermill"),
         "numpy": _version("numpy"),
         "dask": _version("distributed"),
         "platform": platform.platform(),

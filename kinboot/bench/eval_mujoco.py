@@ -1,0 +1,87 @@
+"""The ``eval_mujoco`` section: kinboot's evaluation of one individual on MuJoCo against a bare MuJoCo loop.
+
+The counterpart of :mod:`kinboot.bench.evaluation` for the MuJoCo engine: the stand-up seed
+individual is evaluated by ``SkillProblem.evaluate`` (abort off) on an
+:class:`~kinboot.sim.mujoco_robot.MjRobot`; the actuator inputs kinboot set at each command are
+replayed by :class:`~kinboot.bench.bare_mujoco.BareMujoco` on its own model copy, interleaved in
+ABBA order. ``eval_ratio`` = bare / kinboot CPU time of the calling thread (1.0 = no overhead);
+``bare_matches_mujoco``: the bare loop lands on kinboot's final torso position (to 1e-9 m).
+"""
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from kinboot.bench.bare_mujoco import BareMujoco, MjRecordedTrial, record_mj_trial
+from kinboot.bench.report import summarize
+
+if TYPE_CHECKING:
+    from kinboot.learn.problem import SkillProblem
+    from kinboot.sim.mujoco_robot import MjRobot
+
+__all__ = ["MATCH_ATOL", "bench_eval_mujoco"]
+
+MATCH_ATOL = 1e-9  # m: the bare loop's final torso position must agree with kinboot's this closely
+
+
+def _interleaved_times(repeats: int, problem: SkillProblem, sim: MjRobot, chrom: np.ndarray,
+                       trial: MjRecordedTrial, bare: BareMujoco) -> tuple[dict[str, np.ndarray],
+                                                                          dict[str, np.ndarray], list[float]]:
+    """Wall and CPU seconds of kinboot and the bare loop over ``repeats`` ABBA rounds; the bare loop's
+    largest deviation from kinboot's final torso position in each round."""
+    wall: dict[str, list[float]] = {"kin": [], "bare": []}
+    cpu: dict[str, list[float]] = {"kin": [], "bare": []}
+    errors = []
+    for r in range(repeats):
+        for what in (("kin", "bare") if r % 2 == 0 else ("bare", "kin")):  # ABBA
+            if what == "kin":
+                t0, c0 = time.perf_counter(), time.thread_time()
+                problem.evaluate(chrom, sim)
+                w, c = time.perf_counter() - t0, time.thread_time() - c0
+            else:
+                w, c, final, _ = bare.run(trial)
+                errors.append(float(np.max(np.abs(np.subtract(final, trial.final_base_pos)))))
+            wall[what].append(w)
+            cpu[what].append(c)
+    return {k: np.array(v) for k, v in wall.items()}, {k: np.array(v) for k, v in cpu.items()}, errors
+
+
+def bench_eval_mujoco(repeats: int, problem: SkillProblem, sim: MjRobot) -> dict[str, Any]:
+    """kinboot's evaluation of the seed individual on ``sim`` vs the bare MuJoCo loop, interleaved."""
+    chrom = problem.seed_chromosome
+    problem.evaluate(chrom, sim)  # warm-up
+    bare = BareMujoco(sim)
+    trial = record_mj_trial(problem, sim, chrom)
+    changed = bare.differing_fields(sim.mj_model)
+    if changed:
+        raise ValueError(f"eval_mujoco: the simulator's model differs from a fresh build in {changed} "
+                         "(the bare loop replays a world with the servos' torque on)")
+    _, _, first, qpos = bare.run(trial)  # warm-up
+    W, C, errors = _interleaved_times(repeats, problem, sim, chrom, trial, bare)
+    steps = trial.steps
+    return {
+        "eval_ratio": summarize(C["bare"] / C["kin"]),
+        "eval_ratio_wall": summarize(W["bare"] / W["kin"]),
+        "sim_s_per_wall_s": summarize(trial.sim_s / W["kin"]),
+        "sim_s_per_cpu_s": summarize(trial.sim_s / C["kin"]),
+        "bare_sim_s_per_wall_s": summarize(trial.sim_s / W["bare"]),
+        "kinboot_s": summarize(W["kin"]),
+        "bare_s": summarize(W["bare"]),
+        "kinboot_cpu_s": summarize(C["kin"]),
+        "bare_cpu_s": summarize(C["bare"]),
+        "cpu_share_of_wall": summarize(C["kin"] / W["kin"]),
+        "overhead_us_per_step": summarize((C["kin"] - C["bare"]) / steps * 1e6),
+        "ratio_measure": "eval_ratio from CPU time (time.thread_time; both loops are single-threaded in this "
+                         "process, so it is the work each does); eval_ratio_wall from wall time",
+        "steps": steps,
+        "commands": len(trial.commands),
+        "sim_s": trial.sim_s,
+        "torso_moved_m": float(np.linalg.norm(trial.final_qpos[:3] - trial.start["qpos"][:3])),  # root link origin
+        "bare_max_error_m": float(max([*errors, float(np.max(np.abs(np.subtract(first, trial.final_base_pos))))])),
+        "bare_qpos_max_error": float(np.max(np.abs(qpos - trial.final_qpos))),
+        "bare_matches_mujoco": bool(all(e <= MATCH_ATOL for e in errors)
+                                    and np.allclose(first, trial.final_base_pos, rtol=0, atol=MATCH_ATOL)),
+        "individual": "stand-up seed chromosome, abort off",
+    }
