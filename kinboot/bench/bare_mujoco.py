@@ -50,14 +50,15 @@ def record_mj_trial(problem: SkillProblem, sim: MjRobot, chromosome: np.ndarray)
     commands: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
     apply_due = bank.apply_due
 
-    def recording_apply_due(t: float) -> None:
+    def recording_apply_due(t: float) -> float:
         if not start:
             start.update({k: getattr(d, k).copy() for k in _START_FIELDS if hasattr(d, k)})
             start["_actrange"] = m.actuator_actrange.copy()
         n = len(bank.pending)
-        apply_due(t)
+        due = apply_due(t)
         if len(bank.pending) != n:  # a command took effect at this step
             commands.append((int(round(t / dt)), d.ctrl.copy(), d.act.copy(), m.actuator_actrange.copy()))
+        return due
 
     bank.apply_due = recording_apply_due  # type: ignore[method-assign]  # an instance attribute, removed below
     try:

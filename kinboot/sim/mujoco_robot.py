@@ -203,8 +203,11 @@ class MjRobot(SimulatedRobot):
         dt = self.config.timestep
         per_step = bool(self.step_hooks) or len(self._q_history) > 1
         while n > 0:
-            self.bank.apply_due(self._t)
-            k = 1 if per_step else self._steps_to_next_command(n, dt)
+            due = self.bank.apply_due(self._t)
+            if per_step:
+                k = 1
+            else:  # every step up to the one at which the next command falls due
+                k = n if due == math.inf else min(n, max(1, math.ceil((due - self._t) / dt - 1e-9)))
             for hook in self.step_hooks:
                 hook(self._t)
             mujoco.mj_step(self.m, self.d, nstep=k)
@@ -226,19 +229,12 @@ class MjRobot(SimulatedRobot):
 
     def check_sane(self) -> None:
         """:meth:`SimulatedRobot.check_sane` on MuJoCo's state vectors at once (it runs after every stepping)."""
-        d = self.d
-        x, y, z = d.qpos[0:3]
-        wmax = float(np.abs(d.qvel[self._dadr]).max())
-        if (math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())) and abs(z) <= 5.0 and abs(x) <= 50.0
-                and abs(y) <= 50.0 and wmax <= MAX_JOINT_SPEED):
+        x, y, z = self.d.qpos[0:3]
+        wmax = np.abs(self.d.qvel[self._dadr]).max()
+        # NaN compares False, so a non-finite state takes the full check (MuJoCo itself flags non-finite qpos)
+        if wmax <= MAX_JOINT_SPEED and abs(z) <= 5.0 and abs(x) <= 50.0 and abs(y) <= 50.0:
             return
         super().check_sane()
-
-    def _steps_to_next_command(self, n: int, dt: float) -> int:
-        due = self.bank.next_due()
-        if due == math.inf:
-            return n
-        return min(n, max(1, math.ceil((due - self._t) / dt - 1e-9)))
 
     # ------------------------------------------------------------------ robot interface
     def _check_open(self) -> None:

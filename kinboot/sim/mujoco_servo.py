@@ -26,6 +26,8 @@ is applied between physics steps at the step the command falls due, as in pybull
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from kinboot.core.robotmodel import RobotModel
@@ -93,10 +95,14 @@ class MjServoBank:
         """Time the earliest pending command takes effect (inf if none)."""
         return min((p[0] for p in self.pending), default=float("inf"))
 
-    def apply_due(self, t: float) -> None:
-        """Make the commands due by ``t`` the servos' goals: each set-point ramps toward its goal."""
-        if not self.pending or self.next_due() > t + 1e-12:
-            return
+    def apply_due(self, t: float) -> float:
+        """Make the commands due by ``t`` the servos' goals (each set-point ramps toward its goal);
+        returns when the next pending command falls due (inf if none)."""
+        if not self.pending:
+            return math.inf
+        due = self.next_due()
+        if due > t + 1e-12:
+            return due
         keep = []
         for item in self.pending:
             te, idx, goal, spd = item
@@ -113,6 +119,7 @@ class MjServoBank:
             self.m.actuator_actrange[ix] = rng
             self.d.ctrl[ix] = np.sign(goal - sp) * spd
         self.pending = keep
+        return self.next_due()
 
     def set_torque(self, idx: list[int], enabled: bool, q_now: np.ndarray) -> None:
         """Torque on or off for joints ``idx``; turning it on makes the present angle the goal."""
