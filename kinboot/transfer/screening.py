@@ -110,10 +110,11 @@ def screen_run(run_dir: str | Path, n_sims: int = 16, seed: int = 0, generations
                trust_code: bool = False) -> pd.DataFrame | tuple[pd.DataFrame, pd.DataFrame]:
     """Replay each generation's best in the nominal simulator and ``n_sims`` perturbed ones.
 
-    ``base`` is the nominal simulator (default ``SimConfig()``, what :func:`kinboot.learn.evolve.evolve`
-    uses) and the centre of the perturbations. ``executor`` is any ``concurrent.futures.Executor``
-    (e.g. ``kinboot.learn.evolve.make_executor(workers)``; None = in this process). Returns one row per
-    generation:
+    ``base`` is the nominal simulator and the centre of the perturbations (default
+    ``SimConfig(engine=cfg.engine)``: the simulator :func:`kinboot.learn.evolve.evolve` ran the run in;
+    a ``base`` of another engine replays the run there, see :mod:`kinboot.transfer.cross_engine`).
+    ``executor`` is any ``concurrent.futures.Executor`` (e.g. ``kinboot.learn.evolve.make_executor(workers)``;
+    None = in this process). Returns one row per generation:
 
     generation, nominal_fitness (archived), nominal_fitness_sim (re-evaluated in ``base``),
     nominal_reproduced (the two agree to 1e-6), nominal_success, n_sims, success_rate,
@@ -129,7 +130,7 @@ def screen_run(run_dir: str | Path, n_sims: int = 16, seed: int = 0, generations
         raise ValueError(f"screen_run: walk_fraction must be in [0, 1], got {walk_fraction}")
     archive = RunArchive(run_dir)
     bests = {g: archive.load_best(g) for g in gens}
-    base = base or SimConfig()
+    base = base or SimConfig(engine=cfg.engine)
     n_joints = SkillProblem(cfg).model.n_joints
     sims = [base] + perturbed_configs(base, n_sims, seed, spread, n_joints=n_joints)
     trials = _trials(cfg, sims, gens, bests, executor)

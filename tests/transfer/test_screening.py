@@ -4,6 +4,8 @@ import pandas as pd
 import pytest
 
 from kinboot.learn.evolve import EvolveConfig, evolve, make_executor
+from kinboot.sim import ENGINES, SimConfig
+from kinboot.transfer.perturbation import perturbed_configs
 from kinboot.transfer.screening import screen_run, walk_trial_succeeds
 
 TINY = dict(skill="standup", demo="data/standup_demo.csv", n_control_points=6, population=4, generations=2,
@@ -42,3 +44,29 @@ def test_walk_success_rule():
     assert not walk_trial_succeeds(0.60, fell=True, aborted=True, nominal_distance_m=0.5)
     assert not walk_trial_succeeds(-0.01, fell=False, aborted=False, nominal_distance_m=-0.1)  # must go forward
     assert not walk_trial_succeeds(0.04, fell=False, aborted=False, nominal_distance_m=0.05, min_walk_m=0.05)
+
+
+@pytest.fixture(scope="module")
+def tiny_mujoco_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("screen_mj") / "run"
+    evolve(EvolveConfig(**{**TINY, "engine": "mujoco"}), run_dir)
+    return run_dir
+
+
+def test_screen_run_centres_on_the_runs_own_engine(tiny_mujoco_run):
+    table = screen_run(tiny_mujoco_run, n_sims=1, seed=3)
+    # the archived fitness came from MuJoCo: only a MuJoCo nominal simulator reproduces it
+    assert table["nominal_reproduced"].all(), table[["generation", "nominal_fitness", "nominal_fitness_sim"]]
+    explicit = screen_run(tiny_mujoco_run, n_sims=1, seed=3, base=SimConfig(engine="mujoco"))
+    pd.testing.assert_frame_equal(table, explicit, check_exact=True)
+    in_pybullet = screen_run(tiny_mujoco_run, n_sims=1, seed=3, base=SimConfig(engine="pybullet"))
+    assert not np.allclose(in_pybullet["nominal_fitness_sim"], table["nominal_fitness_sim"])
+
+
+def test_perturbed_configs_keep_the_engine():
+    for engine in ENGINES:
+        base = SimConfig(engine=engine)
+        for per_joint in (False, True):
+            sims = perturbed_configs(base, 3, seed=1, spread={"per_joint": per_joint})
+            assert [s.engine for s in sims] == [engine] * 3
+            assert all(s.ground_friction != base.ground_friction for s in sims)  # perturbed all the same
