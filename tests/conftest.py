@@ -32,3 +32,10 @@ def repo() -> Path:
 def fixtures() -> Path:
     """``tests/fixtures``: small files the project made itself."""
     return FIXTURES
+
+
+@pytest.fixture(scope="session")
+def tiny_standup() -> dict:
+    """``EvolveConfig`` fields of a tiny stand-up run (seconds to evolve; a copy per use is the caller's)."""
+    return dict(skill="standup", demo="data/standup_demo.csv", n_control_points=6, population=4, generations=3,
+                trial_s=2.0, workers=1, ga={"mutation_prob": 0.3, "mutation_sigma": 0.1})

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinboot.bench.bare_mujoco import BareMujoco, MjRecordedTrial, record_mj_trial
-from kinboot.bench.report import summarize
+from kinboot.bench.evaluation import timing_figures
 
 if TYPE_CHECKING:
     from kinboot.learn.problem import SkillProblem
@@ -60,28 +60,12 @@ def bench_eval_mujoco(repeats: int, problem: SkillProblem, sim: MjRobot) -> dict
                          "(the bare loop replays a world with the servos' torque on)")
     _, _, first, qpos = bare.run(trial)  # warm-up
     W, C, errors = _interleaved_times(repeats, problem, sim, chrom, trial, bare)
-    steps = trial.steps
     return {
-        "eval_ratio": summarize(C["bare"] / C["kin"]),
-        "eval_ratio_wall": summarize(W["bare"] / W["kin"]),
-        "sim_s_per_wall_s": summarize(trial.sim_s / W["kin"]),
-        "sim_s_per_cpu_s": summarize(trial.sim_s / C["kin"]),
-        "bare_sim_s_per_wall_s": summarize(trial.sim_s / W["bare"]),
-        "kinboot_s": summarize(W["kin"]),
-        "bare_s": summarize(W["bare"]),
-        "kinboot_cpu_s": summarize(C["kin"]),
-        "bare_cpu_s": summarize(C["bare"]),
-        "cpu_share_of_wall": summarize(C["kin"] / W["kin"]),
-        "overhead_us_per_step": summarize((C["kin"] - C["bare"]) / steps * 1e6),
-        "ratio_measure": "eval_ratio from CPU time (time.thread_time; both loops are single-threaded in this "
-                         "process, so it is the work each does); eval_ratio_wall from wall time",
-        "steps": steps,
+        **timing_figures(W, C, trial.sim_s, trial.steps),
         "commands": len(trial.commands),
-        "sim_s": trial.sim_s,
         "torso_moved_m": float(np.linalg.norm(trial.final_qpos[:3] - trial.start["qpos"][:3])),  # root link origin
         "bare_max_error_m": float(max([*errors, float(np.max(np.abs(np.subtract(first, trial.final_base_pos))))])),
         "bare_qpos_max_error": float(np.max(np.abs(qpos - trial.final_qpos))),
         "bare_matches_mujoco": bool(all(e <= MATCH_ATOL for e in errors)
                                     and np.allclose(first, trial.final_base_pos, rtol=0, atol=MATCH_ATOL)),
-        "individual": "stand-up seed chromosome, abort off",
     }

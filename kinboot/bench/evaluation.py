@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from kinboot.learn.problem import SkillProblem
     from kinboot.sim import SimRobot
 
-__all__ = ["bench_eval"]
+__all__ = ["bench_eval", "timing_figures"]
 
 _VARIANTS = ("kin", "bare", "reads")
 
@@ -59,26 +59,34 @@ def bench_eval(s: BenchSettings, problem: SkillProblem, sim: SimRobot) -> dict[s
         W, C, matches = _interleaved_times(s, problem, sim, chrom, trial, bare)
     finally:
         bare.close()
-    steps = len(trial.velocities)
+    return {
+        **timing_figures(W, C, trial.sim_s, len(trial.velocities)),
+        "eval_ratio_vs_bare_reads": summarize(C["reads"] / C["kin"]),
+        "bare_reads_vs_bare": summarize(C["bare"] / C["reads"]),
+        "bare_reads_s": summarize(W["reads"]),
+        "bare_reads_cpu_s": summarize(C["reads"]),
+        "bare_matches": bool(all(matches)),
+    }
+
+
+def timing_figures(W: dict[str, np.ndarray], C: dict[str, np.ndarray], sim_s: float, steps: int) -> dict[str, Any]:
+    """kinboot (``"kin"``) against a bare loop (``"bare"``) from their wall (``W``) and CPU (``C``) seconds
+    per round: the ratios, speeds and overhead per physics step that every engine's eval section reports."""
     return {
         "eval_ratio": summarize(C["bare"] / C["kin"]),
         "eval_ratio_wall": summarize(W["bare"] / W["kin"]),
-        "eval_ratio_vs_bare_reads": summarize(C["reads"] / C["kin"]),
-        "bare_reads_vs_bare": summarize(C["bare"] / C["reads"]),
-        "sim_s_per_wall_s": summarize(trial.sim_s / W["kin"]),
-        "bare_sim_s_per_wall_s": summarize(trial.sim_s / W["bare"]),
+        "sim_s_per_wall_s": summarize(sim_s / W["kin"]),
+        "sim_s_per_cpu_s": summarize(sim_s / C["kin"]),
+        "bare_sim_s_per_wall_s": summarize(sim_s / W["bare"]),
         "kinboot_s": summarize(W["kin"]),
         "bare_s": summarize(W["bare"]),
-        "bare_reads_s": summarize(W["reads"]),
         "kinboot_cpu_s": summarize(C["kin"]),
         "bare_cpu_s": summarize(C["bare"]),
-        "bare_reads_cpu_s": summarize(C["reads"]),
         "cpu_share_of_wall": summarize(C["kin"] / W["kin"]),
         "overhead_us_per_step": summarize((C["kin"] - C["bare"]) / steps * 1e6),
         "ratio_measure": "eval_ratio from CPU time (time.thread_time; both loops are single-threaded in this "
                          "process, so it is the work each does); eval_ratio_wall from wall time",
         "steps": steps,
-        "sim_s": trial.sim_s,
-        "bare_matches": bool(all(matches)),
+        "sim_s": sim_s,
         "individual": "stand-up seed chromosome, abort off",
     }

@@ -19,17 +19,14 @@ from kinboot.transfer.cross_engine import (
 from kinboot.transfer.screening import screen_run
 from kinboot.ui.screening_plots import plot_cross_engine
 
-TINY = dict(skill="standup", demo="data/standup_demo.csv", n_control_points=6, population=4, generations=3,
-            trial_s=2.0, workers=1, ga={"mutation_prob": 0.3, "mutation_sigma": 0.1})
-
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, tiny_standup):
     """One tiny run per engine: {engine: run folder}."""
     out = {}
     for engine in ("pybullet", "mujoco"):
         out[engine] = tmp_path_factory.mktemp(f"xe_{engine}") / "run"
-        evolve(EvolveConfig(**{**TINY, "engine": engine, "seed": 1}), out[engine])
+        evolve(EvolveConfig(**{**tiny_standup, "engine": engine, "seed": 1}), out[engine])
     return out
 
 
