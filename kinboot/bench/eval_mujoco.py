@@ -9,13 +9,12 @@ ABBA order. ``eval_ratio`` = bare / kinboot CPU time of the calling thread (1.0 
 """
 from __future__ import annotations
 
-import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from kinboot.bench.bare_mujoco import BareMujoco, MjRecordedTrial, record_mj_trial
-from kinboot.bench.evaluation import timing_figures
+from kinboot.bench.evaluation import abba_rounds, timed_evaluation, timing_figures
 
 if TYPE_CHECKING:
     from kinboot.learn.problem import SkillProblem
@@ -31,21 +30,17 @@ def _interleaved_times(repeats: int, problem: SkillProblem, sim: MjRobot, chrom:
                                                                           dict[str, np.ndarray], list[float]]:
     """Wall and CPU seconds of kinboot and the bare loop over ``repeats`` ABBA rounds; the bare loop's
     largest deviation from kinboot's final torso position in each round."""
-    wall: dict[str, list[float]] = {"kin": [], "bare": []}
-    cpu: dict[str, list[float]] = {"kin": [], "bare": []}
     errors = []
-    for r in range(repeats):
-        for what in (("kin", "bare") if r % 2 == 0 else ("bare", "kin")):  # ABBA
-            if what == "kin":
-                t0, c0 = time.perf_counter(), time.thread_time()
-                problem.evaluate(chrom, sim)
-                w, c = time.perf_counter() - t0, time.thread_time() - c0
-            else:
-                w, c, final, _ = bare.run(trial)
-                errors.append(float(np.max(np.abs(np.subtract(final, trial.final_base_pos)))))
-            wall[what].append(w)
-            cpu[what].append(c)
-    return {k: np.array(v) for k, v in wall.items()}, {k: np.array(v) for k, v in cpu.items()}, errors
+
+    def run(what: str) -> tuple[float, float]:
+        if what == "kin":
+            return timed_evaluation(problem, sim, chrom)
+        w, c, final, _ = bare.run(trial)
+        errors.append(float(np.max(np.abs(np.subtract(final, trial.final_base_pos)))))
+        return w, c
+
+    W, C = abba_rounds(("kin", "bare"), repeats, run)
+    return W, C, errors
 
 
 def bench_eval_mujoco(repeats: int, problem: SkillProblem, sim: MjRobot) -> dict[str, Any]:

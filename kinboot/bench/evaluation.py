@@ -9,6 +9,7 @@ and is far less disturbed by other processes than wall time, ``eval_ratio_wall``
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
     from kinboot.learn.problem import SkillProblem
     from kinboot.sim import SimRobot
 
-__all__ = ["bench_eval", "timing_figures"]
+__all__ = ["abba_rounds", "bench_eval", "timed_evaluation", "timing_figures"]
 
 _VARIANTS = ("kin", "bare", "reads")
 
@@ -30,22 +31,38 @@ def _interleaved_times(s: BenchSettings, problem: SkillProblem, sim: SimRobot, c
                        trial: RecordedTrial, bare: BareLoop) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray],
                                                                        list[bool]]:
     """Wall and CPU seconds of each variant over ``eval_repeats`` ABBA rounds; whether the bare loop matched."""
-    wall: dict[str, list[float]] = {k: [] for k in _VARIANTS}
-    cpu: dict[str, list[float]] = {k: [] for k in _VARIANTS}
     matches = []
-    for r in range(s.eval_repeats):
-        order = ("kin", "bare", "reads") if r % 2 == 0 else ("reads", "bare", "kin")  # ABBA
-        for what in order:
-            if what == "kin":
-                t0, c0 = time.perf_counter(), time.thread_time()
-                problem.evaluate(chrom, sim)
-                w, c = time.perf_counter() - t0, time.thread_time() - c0
-            else:
-                w, c, final = bare.run(trial, read_states=(what == "reads"))
-                matches.append(bool(np.allclose(final, trial.final_base_pos, rtol=0, atol=1e-9)))
+
+    def run(what: str) -> tuple[float, float]:
+        if what == "kin":
+            return timed_evaluation(problem, sim, chrom)
+        w, c, final = bare.run(trial, read_states=(what == "reads"))
+        matches.append(bool(np.allclose(final, trial.final_base_pos, rtol=0, atol=1e-9)))
+        return w, c
+
+    W, C = abba_rounds(_VARIANTS, s.eval_repeats, run)
+    return W, C, matches
+
+
+def timed_evaluation(problem: SkillProblem, sim: Any, chrom: np.ndarray) -> tuple[float, float]:
+    """Wall and CPU (this thread) seconds of one ``problem.evaluate(chrom, sim)``."""
+    t0, c0 = time.perf_counter(), time.thread_time()
+    problem.evaluate(chrom, sim)
+    return time.perf_counter() - t0, time.thread_time() - c0
+
+
+def abba_rounds(names: Sequence[str], repeats: int,
+                run: Callable[[str], tuple[float, float]]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Wall and CPU seconds of each variant (``run(name) -> (wall, cpu)``) over ``repeats`` rounds, the
+    order reversed every other round (ABBA), so a drift in the machine's speed hits every variant alike."""
+    wall: dict[str, list[float]] = {k: [] for k in names}
+    cpu: dict[str, list[float]] = {k: [] for k in names}
+    for r in range(repeats):
+        for what in (names if r % 2 == 0 else names[::-1]):
+            w, c = run(what)
             wall[what].append(w)
             cpu[what].append(c)
-    return {k: np.array(v) for k, v in wall.items()}, {k: np.array(v) for k, v in cpu.items()}, matches
+    return {k: np.array(v) for k, v in wall.items()}, {k: np.array(v) for k, v in cpu.items()}
 
 
 def bench_eval(s: BenchSettings, problem: SkillProblem, sim: SimRobot) -> dict[str, Any]:
