@@ -21,7 +21,8 @@ from kinboot.robot import MirrorRobot, Robot, connect
 __version__ = "0.1.0"
 
 _LAZY = {
-    "SimRobot": "kinboot.sim", "SimConfig": "kinboot.sim", "ServoParams": "kinboot.sim",
+    "SimRobot": "kinboot.sim", "SimConfig": "kinboot.sim", "ServoParams": "kinboot.sim", "make_sim": "kinboot.sim",
+    "MjRobot": "kinboot.sim.mujoco_robot",
     "DynamixelRobot": "kinboot.hardware.dynamixel_robot",
     "Demonstration": "kinboot.data.demo_io", "load_demonstration": "kinboot.data.demo_io",
     "save_demonstration": "kinboot.data.demo_io", "Recorder": "kinboot.data.recorder",
