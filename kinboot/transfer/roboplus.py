@@ -142,10 +142,13 @@ def clamped_joints(model: RobotModel, q: np.ndarray) -> dict[str, float]:
 
 
 def heading(quat: np.ndarray) -> float:
-    """Yaw (rad) of the torso's forward (x) axis projected on the floor."""
+    """Yaw (rad) the torso faces: its forward (x) axis on the floor, with the pitch undone, so a robot
+    lying on its back faces where its feet point (where it faces once it has sat up) and one lying
+    face-down where its head points; well defined at 90 deg of pitch, where x alone is vertical."""
     x, y, z, w = (float(v) for v in quat)
-    fx, fy = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z)
-    return math.atan2(fy, fx)
+    fx, fy, fz = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)  # body x in the world
+    ux, uy = 2 * (x * z + w * y), 2 * (y * z - w * x)  # body z (up) on the floor
+    return math.atan2(fy - fz * uy, fx - fz * ux)
 
 
 def play_chain(sim: SimulatedRobot, motion: MotionFile | str | Path, chain: Chain, start: str = "standing",

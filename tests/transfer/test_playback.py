@@ -471,3 +471,25 @@ def test_mirror_play_drives_sim_and_virtual_bus_together(model, vb):
         print(f"mirror: elbow gap sim vs virtual bus {gap[ELBOW]:.3f} rad, max over joints {gap.max():.3f} rad")
     finally:
         sim.close()
+
+
+def test_heading_is_the_yaw_whatever_the_pitch_even_lying():
+    """A robot lying on its back or face-down (90 deg of pitch) still has the heading it will face when up;
+    the forward axis alone is vertical there and its yaw would be arbitrary (it flipped by 180 deg between
+    engines)."""
+    import math
+
+    import pybullet as pb
+
+    from kinboot.transfer.roboplus import heading
+
+    for yaw in (0.0, 0.7, -2.0, 3.0):
+        for pitch in (0.0, 0.4, -math.pi / 2, math.pi / 2, -1.2):
+            q = np.array(pb.getQuaternionFromEuler((0.0, pitch, yaw)))
+            assert heading(q) == pytest.approx(yaw, abs=1e-9)
+        tipped = np.array(pb.getQuaternionFromEuler((0.0, -math.pi / 2 + 1e-4, yaw)))  # just off vertical
+        assert heading(tipped) == pytest.approx(yaw, abs=1e-6)
+        for roll, pitch in ((0.02, -math.pi / 2), (-0.05, math.pi / 2)):  # lying, rolled a little to one side
+            rolled = np.array(pb.getQuaternionFromEuler((roll, pitch, yaw)))
+            d = (heading(rolled) - yaw + math.pi) % (2 * math.pi) - math.pi
+            assert abs(d) <= abs(roll) + 1e-9, (yaw, roll, pitch, heading(rolled))
