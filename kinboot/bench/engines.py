@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from kinboot.bench.evaluation import abba_rounds
 from kinboot.bench.report import summarize
 from kinboot.bench.settings import BenchSettings
 
@@ -39,25 +40,24 @@ def bench_engines(s: BenchSettings, problem: SkillProblem, sims: dict[str, Simul
         raise ValueError(f"bench_engines: need individuals and repeats, got {len(chroms)} and {s.engine_repeats}")
     for e in ENGINE_ORDER:  # warm-up
         problem.evaluate(chroms[0], sims[e])
-    cpu: dict[str, list[float]] = {e: [] for e in ENGINE_ORDER}
-    wall: dict[str, list[float]] = {e: [] for e in ENGINE_ORDER}
     infos: dict[str, list[dict]] = {}
-    for r in range(s.engine_repeats):
-        for e in (ENGINE_ORDER if r % 2 == 0 else ENGINE_ORDER[::-1]):  # ABBA
-            t0, c0 = time.perf_counter(), time.process_time()
-            out = [problem.evaluate(x, sims[e]) for x in chroms]
-            cpu[e].append(time.process_time() - c0)
-            wall[e].append(time.perf_counter() - t0)
-            infos.setdefault(e, [o[1] for o in out])
+
+    def run(e: str) -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = [problem.evaluate(x, sims[e]) for x in chroms]
+        c, w = time.process_time() - c0, time.perf_counter() - t0
+        infos.setdefault(e, [o[1] for o in out])
+        return w, c
+
+    W, C = abba_rounds(ENGINE_ORDER, s.engine_repeats, run)
     n = len(chroms)
-    C = {e: np.array(v) for e, v in cpu.items()}
     per_engine = {}
     for e in ENGINE_ORDER:
         sim_s = float(sum(i["sim_s"] for i in infos[e]))
         per_engine[e] = {
             "evals_per_cpu_s": summarize(n / C[e]),
             "sim_s_per_cpu_s": summarize(sim_s / C[e]),
-            "evals_per_wall_s": summarize(n / np.array(wall[e])),
+            "evals_per_wall_s": summarize(n / W[e]),
             "cpu_s": summarize(C[e]),
             "sim_s": sim_s,  # simulated seconds of the chromosome set (deterministic)
             "aborted": int(sum(bool(i["aborted"]) for i in infos[e])),

@@ -1,7 +1,8 @@
 """The ``standup_mujoco`` section: notebook 03 at its defaults in MuJoCo, seed by seed, with papermill.
 
-Each seed runs ``notebooks/03_evolve_standup.ipynb`` headless (``papermill.execute_notebook`` with
-the ``python3`` kernel, working directory = the notebooks folder, so its relative paths work) with
+Each seed runs ``notebooks/03_evolve_standup.ipynb`` headless as the main job does
+(:func:`kinboot.mainjob.run_notebook`: papermill, the ``python3`` kernel, working directory = the
+notebooks folder, so its relative paths work) with
 ``engine="mujoco"``, the seed and a temporary ``out_dir``. Per seed: the wall time of the whole
 notebook, the first generation whose best stands (``generations/gen_NNNN.json`` metadata
 ``stands``) and the evolution's wall time when it was reached (``history.csv`` ``wall_time``: the
@@ -84,19 +85,15 @@ def _first_standing(run_dir: Path) -> tuple[int | None, float | None]:
 
 
 def run_seed(seed: int, params: dict[str, Any], out_dir: Path) -> dict[str, Any]:
-    """Execute notebook 03 in MuJoCo for ``seed`` into ``out_dir``; its wall time and outcome."""
-    import papermill as pm
+    """Execute notebook 03 in MuJoCo for ``seed`` (as the main job runs a notebook, into
+    ``out_dir/03_evolve_standup``); its wall time and outcome."""
+    from kinboot.mainjob import Step, run_notebook
 
-    from kinboot.paths import notebooks_dir
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    parameters = {**params, "engine": "mujoco", "seed": int(seed), "out_dir": str(out_dir)}
     t0 = time.perf_counter()
-    pm.execute_notebook(str(notebooks_dir() / NOTEBOOK), str(out_dir / NOTEBOOK), parameters=parameters,
-                        kernel_name="python3", cwd=str(notebooks_dir()), progress_bar=False)
+    summary = run_notebook(Step(NOTEBOOK, params={**params, "seed": int(seed)}, engine=True), out_dir,
+                           engine="mujoco")  # into out_dir/<notebook name>/
     wall = time.perf_counter() - t0
-    summary = json.loads((out_dir / "summary.json").read_text())
-    gen, gen_wall = _first_standing(Path(summary.get("run_dir") or out_dir / "run"))
+    gen, gen_wall = _first_standing(Path(summary["run_dir"]))
     return {
         "seed": int(seed), "wall_s": wall, "notebook_wall_s": summary.get("wall_s"),
         "first_stand_generation": gen, "first_stand_wall_s": gen_wall,

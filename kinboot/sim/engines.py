@@ -17,12 +17,10 @@ def make_sim(model: RobotModel | str | Path | None = None, config: SimConfig | N
     config = config or SimConfig()
     if engine is not None and engine != config.engine:
         config = config.replace(engine=engine)
-    if config.engine == "mujoco":
+    if config.engine == "mujoco":  # SimConfig admits only ENGINES
         from kinboot.sim.mujoco_robot import MjRobot
 
         return MjRobot(model, config=config, gui=gui)
-    if config.engine == "pybullet":
-        from kinboot.sim.pybullet_robot import SimRobot
+    from kinboot.sim.pybullet_robot import SimRobot
 
-        return SimRobot(model, config=config, gui=gui)
-    raise ValueError(f"make_sim: engine must be one of {ENGINES}, got {config.engine!r}")
+    return SimRobot(model, config=config, gui=gui)

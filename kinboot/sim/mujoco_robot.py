@@ -4,8 +4,9 @@ semantics as :class:`~kinboot.sim.pybullet_robot.SimRobot`, from the same robot 
 The model comes from :func:`kinboot.sim.mjcf.build_model`; the AX-12A model runs inside MuJoCo's
 step (:mod:`kinboot.sim.mujoco_servo`), so between commands the physics advances many steps per
 call with no Python in between. Python runs per step only while something asks for it: a step hook
-(an outside push, say) or a sensor delay. ``reset()`` restores the compiled model and a fresh state,
-so the same commands from the same reset give an identical rollout.
+(an outside push, say) or a sensor delay. ``reset()`` gives a fresh state and rewrites every model
+field the servos change (their set-point ranges and gains), so the same commands from the same
+reset give an identical rollout.
 
 Positions follow pybullet's conventions so that rollouts of both engines are alike: the torso
 pose and the head are reported at their centres of mass; quaternions are (x, y, z, w).
@@ -20,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from kinboot.core.robotmodel import RobotModel, load_robot
+from kinboot.core.robotmodel import RobotModel
 from kinboot.core.urdf import read_urdf
 from kinboot.errors import KinbootError
 from kinboot.sim.config import SimConfig
@@ -57,14 +58,8 @@ class MjRobot(SimulatedRobot):
 
     def __init__(self, model: RobotModel | str | Path | None = None, config: SimConfig | None = None,
                  gui: bool = False):
-        self.model = model if isinstance(model, RobotModel) else load_robot(model)
-        self.config = config or SimConfig(engine="mujoco")
-        if self.config.engine != self.engine:
-            raise ValueError(f"MjRobot: config.engine is {self.config.engine!r} (use make_sim, or engine='mujoco')")
+        self._setup(model, config)
         self.m = build_model(self.model, self.config)
-        self._pristine = {k: getattr(self.m, k).copy() for k in
-                          ("actuator_gainprm", "actuator_biasprm", "actuator_actrange", "dof_damping",
-                           "dof_frictionloss")}
         self.d = mujoco.MjData(self.m)
         names = self.model.joint_names
         jid = [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
@@ -97,8 +92,6 @@ class MjRobot(SimulatedRobot):
 
         ``base`` is "standing", "lying_back", "lying_front" (as :meth:`SimRobot.reset`) or
         ``(position, quaternion)`` of the torso's centre of mass. Servo goals start at ``q``."""
-        for k, v in self._pristine.items():
-            getattr(self.m, k)[:] = v
         mujoco.mj_resetData(self.m, self.d)
         q0 = self.model.initial_pose if q is None else self.model.clip(np.asarray(q, dtype=float))
         self.d.qpos[self._qadr] = q0
@@ -113,7 +106,6 @@ class MjRobot(SimulatedRobot):
         self.bank.reset(q0, torque)
         mujoco.mj_forward(self.m, self.d)
         self._t = 0.0
-        self._steps = 0
         n_delay = int(round(self.config.sensor_delay / self.config.timestep))
         self._q_history: list[np.ndarray] = [q0.copy()] * (n_delay + 1)
 
@@ -124,13 +116,18 @@ class MjRobot(SimulatedRobot):
         if q is not None:
             self.d.qpos[self._qadr] = np.asarray(q, dtype=float)
         if base_pos is not None:
-            wxyz = _wxyz(base_quat if base_quat is not None else (0, 0, 0, 1))
-            rot = np.zeros(9)
-            mujoco.mju_quat2Mat(rot, wxyz)
-            origin = np.asarray(base_pos, dtype=float) - rot.reshape(3, 3) @ self.m.body_ipos[self._root_body]
-            self.d.qpos[0:3], self.d.qpos[3:7] = origin, wxyz
+            quat = (0, 0, 0, 1) if base_quat is None else base_quat
+            self.d.qpos[0:3], self.d.qpos[3:7] = self._root_frame(base_pos, quat)
             self.d.qvel[:] = 0.0
         mujoco.mj_kinematics(self.m, self.d)
+
+    def _root_frame(self, com: Sequence[float], quat: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """The root link's frame (origin, quaternion w, x, y, z) that puts its centre of mass at ``com``
+        with orientation ``quat`` (x, y, z, w)."""
+        wxyz = _wxyz(quat)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, wxyz)
+        return np.asarray(com, dtype=float) - rot.reshape(3, 3) @ self.m.body_ipos[self._root_body], wxyz
 
     # ------------------------------------------------------------------ state
     def joint_states(self) -> tuple[np.ndarray, np.ndarray]:
@@ -212,7 +209,6 @@ class MjRobot(SimulatedRobot):
                 hook(self._t)
             mujoco.mj_step(self.m, self.d, nstep=k)
             self._t += k * dt
-            self._steps += k
             n -= k
             if per_step:
                 self._q_history.append(self.d.qpos[self._qadr].copy())
@@ -262,12 +258,7 @@ class MjRobot(SimulatedRobot):
         mocap body. ``max_force`` is not expressible in MuJoCo (a weld has no force limit): the hold is
         as firm as the weld's soft-constraint settings, i.e. like a stand, not like a yielding hand."""
         del max_force
-        wxyz = _wxyz(quat)
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, wxyz)
-        self.d.mocap_pos[self._support_mocap] = np.asarray(pos, float) - rot.reshape(3, 3) @ self.m.body_ipos[
-            self._root_body]
-        self.d.mocap_quat[self._support_mocap] = wxyz
+        self.d.mocap_pos[self._support_mocap], self.d.mocap_quat[self._support_mocap] = self._root_frame(pos, quat)
         self.d.eq_active[self._support_eq] = 1
 
     def release_torso(self) -> None:

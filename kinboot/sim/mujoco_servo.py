@@ -61,28 +61,24 @@ def add_actuators(spec: mujoco.MjSpec, model: RobotModel, servo: ServoParams) ->
 
 
 class MjServoBank:
-    """The firmware state of every servo of one MuJoCo world: goals, set-points (the actuators'
-    activations), torque flags and commands waiting for their latency."""
+    """The firmware state of every servo of one MuJoCo world: set-points (the actuators' activations),
+    torque flags and commands waiting for their latency. The servo gains are the compiled model's
+    (:func:`add_actuators`); switching torque writes them, or zeros, into the model."""
 
     def __init__(self, params: ServoParams, m: mujoco.MjModel, d: mujoco.MjData, dofs: np.ndarray):
         self.params = params
         self.n = m.nu
         self.p = params.arrays(self.n)
         self.m, self.d, self.dofs = m, d, dofs
-        self._kp = self.p["torque_limit"] / self.p["compliance_slope"]
-        self._damping = self.p["torque_limit"] / self.p["max_speed"]
-        self.goal = np.zeros(self.n)
+        self._kp = m.actuator_gainprm[:, 0].copy()
+        self._damping = m.dof_damping[dofs].copy()
         self.torque = np.ones(self.n, bool)
         self.pending: list[tuple[float, list[int], np.ndarray, np.ndarray]] = []
 
     def reset(self, q: np.ndarray, torque: bool = True) -> None:
         """Every servo at rest at ``q`` with torque as given and nothing pending."""
-        q = np.asarray(q, dtype=float)
-        self.goal = q.copy()
         self.pending = []
-        self.d.act[:] = q
-        self.m.actuator_actrange[:] = np.stack([q, q], axis=1)
-        self.d.ctrl[:] = 0.0
+        self._move(slice(None), np.asarray(q, dtype=float), np.zeros(self.n))
         self._set_torque_flags(np.arange(self.n), torque)
 
     def command(self, t: float, idx: list[int], goal: np.ndarray, speed: np.ndarray | None) -> None:
@@ -109,26 +105,25 @@ class MjServoBank:
             if te > t + 1e-12:
                 keep.append(item)
                 continue
-            ix = idx if len(idx) < self.n else slice(None)
-            self.goal[ix] = goal
-            sp = np.where(spd <= 0, goal, self.d.act[ix])
-            self.d.act[ix] = sp
-            rng = self.m.actuator_actrange[ix]
-            rng[:, 0] = np.minimum(sp, goal)
-            rng[:, 1] = np.maximum(sp, goal)
-            self.m.actuator_actrange[ix] = rng
-            self.d.ctrl[ix] = np.sign(goal - sp) * spd
+            self._move(idx if len(idx) < self.n else slice(None), goal, spd)
         self.pending = keep
         return self.next_due()
+
+    def _move(self, ix: list[int] | slice, goal: np.ndarray, spd: np.ndarray) -> None:
+        """Set-points of joints ``ix`` ramp to ``goal`` at ``spd`` rad/s (0: they are there at once)."""
+        sp = np.where(spd <= 0, goal, self.d.act[ix])
+        self.d.act[ix] = sp
+        rng = self.m.actuator_actrange[ix]
+        rng[:, 0] = np.minimum(sp, goal)
+        rng[:, 1] = np.maximum(sp, goal)
+        self.m.actuator_actrange[ix] = rng
+        self.d.ctrl[ix] = np.sign(goal - sp) * spd
 
     def set_torque(self, idx: list[int], enabled: bool, q_now: np.ndarray) -> None:
         """Torque on or off for joints ``idx``; turning it on makes the present angle the goal."""
         ix = np.asarray(idx, dtype=int)
         if enabled:
-            self.goal[ix] = q_now[ix]
-            self.d.act[ix] = q_now[ix]
-            self.m.actuator_actrange[ix] = np.stack([q_now[ix], q_now[ix]], axis=1)
-            self.d.ctrl[ix] = 0.0
+            self._move(list(ix), q_now[ix], np.zeros(len(ix)))
         self._set_torque_flags(ix, enabled)
 
     def _set_torque_flags(self, ix: np.ndarray, enabled: bool) -> None:
@@ -140,8 +135,3 @@ class MjServoBank:
         dof = self.dofs[ix]
         self.m.dof_damping[dof] = np.where(on, self._damping[ix], 0.0)
         self.m.dof_frictionloss[dof] = np.where(on, 0.0, self.p["backdrive_friction"][ix])
-
-    @property
-    def setpoint(self) -> np.ndarray:
-        """Present set-points (rad): the actuators' activations."""
-        return self.d.act.copy()

@@ -19,7 +19,7 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
-from kinboot.core.robotmodel import RobotModel, load_robot
+from kinboot.core.robotmodel import RobotModel
 from kinboot.errors import KinbootError
 from kinboot.sim.body_setup import apply_folder_options, check_overlaps, load_error
 from kinboot.sim.config import SimConfig
@@ -40,10 +40,7 @@ class SimRobot(SimulatedRobot):
         config: SimConfig | None = None,
         gui: bool = False,
     ):
-        self.model = model if isinstance(model, RobotModel) else load_robot(model)
-        self.config = config or SimConfig()
-        if self.config.engine != self.engine:
-            raise ValueError(f"SimRobot: config.engine is {self.config.engine!r} (use make_sim, or engine='pybullet')")
+        self._setup(model, config)
         self.gui = gui
         self._cid = pb.connect(pb.GUI if gui else pb.DIRECT)
         if self._cid < 0:
@@ -120,7 +117,6 @@ class SimRobot(SimulatedRobot):
         self._place_base(base)
         self.bank.reset(q0, torque)
         self._t = 0.0
-        self._steps = 0
         self._hand = None
         self._support = None
         n_delay = int(round(c.sensor_delay / c.timestep))
@@ -267,7 +263,6 @@ class SimRobot(SimulatedRobot):
             set_motors(body, jidx, vc, targetVelocities=vel.tolist(), forces=force.tolist(), physicsClientId=cid)
             step_sim(physicsClientId=cid)
             self._t += dt
-            self._steps += 1
             hist.append(q)
             hist.pop(0)
         self.check_sane()

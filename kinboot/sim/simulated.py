@@ -10,10 +10,11 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
-from kinboot.core.robotmodel import RobotModel
+from kinboot.core.robotmodel import RobotModel, load_robot
 from kinboot.core.rollout import Rollout, fell_after_upright, quat_tilt
 from kinboot.errors import KinbootError
 from kinboot.robot.interface import Robot
@@ -82,6 +83,15 @@ class SimulatedRobot(Robot):
         """Mass (kg) of every link of the robot together."""
 
     # ------------------------------------------------------------------ shared
+    def _setup(self, model: RobotModel | str | Path | None, config: SimConfig | None) -> None:
+        """``model`` (a folder, or None for the default robot) and ``config`` (default: this engine's
+        defaults), refusing a config made for another engine."""
+        self.model = model if isinstance(model, RobotModel) else load_robot(model)
+        self.config = config or SimConfig(engine=self.engine)
+        if self.config.engine != self.engine:
+            raise ValueError(f"{type(self).__name__}: config.engine is {self.config.engine!r} (use make_sim, "
+                             f"or engine={self.engine!r})")
+
     def now(self) -> float:
         """Simulated time (s) since the last :meth:`reset`."""
         return self._t

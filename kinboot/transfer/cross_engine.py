@@ -28,7 +28,7 @@ import pandas as pd
 
 from kinboot.sim import ENGINES, SimConfig
 from kinboot.transfer.perturbation import Spread
-from kinboot.transfer.recommend import nominal_best_generation, recommend_generation
+from kinboot.transfer.recommend import gap_trend, nominal_best_generation, recommend_generation
 from kinboot.transfer.runs import load_run_config, recorded_generations
 from kinboot.transfer.screening import screen_run
 
@@ -146,12 +146,7 @@ def transfer_summary(table: pd.DataFrame, rule: str = "success", min_success: fl
     t, b = by.loc[picks["transfer"]], by.loc[picks["nominal_best"]]
     out["earlier_transfers_better"] = bool(picks["transfer"] < picks["nominal_best"]
                                            and float(t["other_success_rate"]) > float(b["other_success_rate"]))
-    gap = (view["nominal_fitness"] - view["robust_mean_fitness"]).to_numpy(dtype=float)
-    trend = float("nan")
-    if len(gap) >= 3 and np.all(np.isfinite(gap)) and np.ptp(gap) > 0:
-        from scipy.stats import spearmanr
-
-        trend = float(spearmanr(view["generation"], gap)[0])
+    trend = gap_trend(view)  # archived fitness against the other engine's robust mean
     out["gap_trend"] = trend if np.isfinite(trend) else None
     out["message"] = _message(out)
     return out

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["RULES", "exploitation_summary", "nominal_best_generation", "recommend_generation"]
+__all__ = ["RULES", "exploitation_summary", "gap_trend", "nominal_best_generation", "recommend_generation"]
 
 RULES = ("success", "robust_mean", "threshold")
 
@@ -80,7 +80,7 @@ def exploitation_summary(table: pd.DataFrame, rule: str = "success", min_success
             if g > rec and _num(x.nominal_fitness) > _num(r.nominal_fitness)
             and (_num(x.success_rate) < _num(r.success_rate)
                  or _num(x.robust_mean_fitness) < _num(r.robust_mean_fitness))]
-    trend = _gap_trend(table)
+    trend = gap_trend(table)
     exploits = less and nb > rec
     msg = _message(rec, nb, r, b, exploits)
     return {
@@ -101,7 +101,7 @@ def exploitation_summary(table: pd.DataFrame, rule: str = "success", min_success
     }
 
 
-def _gap_trend(table: pd.DataFrame) -> float:
+def gap_trend(table: pd.DataFrame) -> float:
     """Spearman correlation of the generation with the nominal-minus-robust fitness gap (NaN for
     fewer than 3 generations, a non-finite or a constant gap)."""
     trend = float("nan")
